@@ -1,0 +1,70 @@
+"""Build the Newton articulation of a :class:`~modsnake_warp.spec.SnakeSpec`, replicated over worlds."""
+
+from __future__ import annotations
+
+import math
+
+import newton
+import warp as wp
+
+from .spec import SnakeSpec
+
+GRAVITY = 9.81  # [m/s^2], along world -z
+_AXIS_VEC = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def mount_transform(spec: SnakeSpec) -> wp.transform:
+    """The grounded mount (the base frame of fold 0) in world coordinates."""
+    p = spec.base_pose
+    return wp.transform(wp.vec3(p[0], p[1], p[2]), wp.quat(p[3], p[4], p[5], p[6]))
+
+
+def snake_builder(spec: SnakeSpec) -> newton.ModelBuilder:
+    """A ModelBuilder holding one snake: ``n * k`` capsule links in one articulation.
+
+    Link ``j``'s body frame sits on joint ``j``; the link extends ``link_length`` along its +x; joint ``j > 0``
+    is placed at ``(link_length, 0, 0)`` in link ``j - 1``'s frame, joint 0 at the mount.
+    """
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY if spec.gravity else 0.0))
+    L, r = spec.link_length, spec.link_radius
+    # Links never touch anything in this task; no collision keeps both solvers on the articulation alone.
+    cfg = newton.ModelBuilder.ShapeConfig(
+        density=spec.link_density, has_shape_collision=False, has_particle_collision=False
+    )
+    along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), 0.5 * math.pi)  # capsule's z onto link's x
+    joints = []
+    parent = -1
+    for j in range(spec.dof):
+        link = b.add_link(label=f"fold{j // spec.k}_link{j % spec.k}")
+        b.add_shape_capsule(
+            link, xform=wp.transform(wp.vec3(0.5 * L, 0.0, 0.0), along_x), radius=r, half_height=0.5 * L, cfg=cfg
+        )
+        parent_xf = mount_transform(spec) if parent < 0 else wp.transform(wp.vec3(L, 0.0, 0.0), wp.quat_identity())
+        joints.append(
+            b.add_joint_revolute(
+                parent=parent,
+                child=link,
+                parent_xform=parent_xf,
+                child_xform=wp.transform_identity(),
+                axis=wp.vec3(*_AXIS_VEC[spec.axis_of(j % spec.k)]),
+                limit_lower=spec.limit_lower,
+                limit_upper=spec.limit_upper,
+                target_ke=spec.target_ke,
+                target_kd=spec.target_kd,
+                armature=spec.armature,
+                actuator_mode=newton.JointTargetMode.POSITION,
+                label=f"fold{j // spec.k}_joint{j % spec.k}",
+            )
+        )
+        parent = link
+    b.add_articulation(joints, label="snake")
+    return b
+
+
+def build_model(spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu") -> newton.Model:
+    """Finalize ``num_worlds`` independent copies of the snake (one world each, all at the origin) on ``device``."""
+    if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
+        raise ValueError(f"num_worlds: got {num_worlds!r}, allowed: an integer >= 1")
+    scene = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY if spec.gravity else 0.0))
+    scene.replicate(snake_builder(spec), copy_count=num_worlds)
+    return scene.finalize(device=device)

@@ -1,0 +1,181 @@
+"""SnakeSpec: the geometry, limits, gains and solver settings of an n-fold serpentine arm.
+
+A snake is a chain of ``n`` identical folds of ``k`` revolute joints each. Every link is a capsule of
+length ``link_length`` along its own +x axis; joint ``j`` sits at the base of link ``j`` and rotates it about
+the axis ``axis_pattern[j % len(axis_pattern)]`` (cycled *within* each fold, so every fold is identical).
+The tip frame of fold ``i`` (the end of its last link) is the base frame of fold ``i + 1``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+SOLVERS = ("auto", "featherstone", "mujoco")
+AXES = ("x", "y", "z")
+DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4}
+
+
+class SpecError(ValueError):
+    """A configuration value is out of its allowed range; the message names the field and the range."""
+
+
+def _upright() -> tuple[float, ...]:
+    # Rotate the fold's +x (the link direction) onto world +z: the arm stands up from its mount.
+    s = math.sqrt(0.5)
+    return (0.0, 0.0, 0.0, 0.0, -s, 0.0, s)
+
+
+@dataclass(kw_only=True)
+class SnakeSpec:
+    """Everything that defines the simulated snake. Validated on construction (raises :class:`SpecError`)."""
+
+    n: int = 2  # number of folds [-]
+    k: int = 6  # revolute joints per fold [-]
+    link_length: float = 0.1  # capsule length along the link's +x, joint to joint [m]
+    link_radius: float = 0.02  # capsule radius [m]
+    link_density: float = 1000.0  # link material density [kg/m^3]
+    axis_pattern: tuple[str, ...] = ("z", "y")  # joint axes in the link frame, cycled within a fold (yaw, pitch)
+    limit_lower: float = -1.5  # joint lower limit [rad]
+    limit_upper: float = 1.5  # joint upper limit [rad]
+    target_margin: float = 0.05  # targets are clipped this far inside the limits (drives chatter past them) [rad]
+    target_ke: float = 200.0  # PD position gain [N m / rad]
+    target_kd: float = 4.0  # PD velocity gain [N m s / rad]
+    armature: float = 0.01  # joint armature; Featherstone needs > 0 for a stable tip link [kg m^2]
+    base_pose: tuple[float, ...] = field(default_factory=_upright)  # mount (px, py, pz, qx, qy, qz, qw) [m, -]
+    gravity: bool = True  # gravity along world -z on or off
+    gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
+    solver: str = "auto"  # "featherstone" | "mujoco" | "auto" (featherstone on CPU, mujoco on CUDA)
+    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco [-]
+    control_hz: float = 50.0  # control rate [Hz]
+    graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
+
+    def __post_init__(self):
+        self.axis_pattern = tuple(self.axis_pattern)
+        self.base_pose = tuple(float(v) for v in self.base_pose)
+        self.validate()
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Raise :class:`SpecError` naming the first field that is out of range."""
+        _int_at_least("n", self.n, 1)
+        _int_at_least("k", self.k, 1)
+        _positive("link_length", self.link_length)
+        _positive("link_radius", self.link_radius)
+        _positive("link_density", self.link_density)
+        if len(self.axis_pattern) < 1 or any(a not in AXES for a in self.axis_pattern):
+            raise SpecError(f"SnakeSpec.axis_pattern: got {self.axis_pattern!r}, allowed: a non-empty tuple of {AXES}")
+        _finite("limit_lower", self.limit_lower)
+        _finite("limit_upper", self.limit_upper)
+        if not self.limit_lower < self.limit_upper:
+            raise SpecError(
+                f"SnakeSpec.limit_lower: got {self.limit_lower} >= limit_upper {self.limit_upper}, "
+                "allowed: limit_lower < limit_upper"
+            )
+        half = 0.5 * (self.limit_upper - self.limit_lower)
+        _finite("target_margin", self.target_margin)
+        if not 0.0 <= self.target_margin < half:
+            raise SpecError(f"SnakeSpec.target_margin: got {self.target_margin}, allowed: [0, {half:g})")
+        _positive("target_ke", self.target_ke)
+        _non_negative("target_kd", self.target_kd)
+        _non_negative("armature", self.armature)
+        if len(self.base_pose) != 7 or not all(math.isfinite(v) for v in self.base_pose):
+            raise SpecError(f"SnakeSpec.base_pose: got {self.base_pose!r}, allowed: 7 finite floats (px py pz qx qy qz qw)")
+        qn = math.sqrt(sum(v * v for v in self.base_pose[3:]))
+        if abs(qn - 1.0) > 1e-4:
+            raise SpecError(f"SnakeSpec.base_pose: quaternion norm is {qn:.6f}, allowed: 1 (within 1e-4)")
+        for name in ("gravity", "gravity_compensation", "graph_capture"):
+            if not isinstance(getattr(self, name), bool):
+                raise SpecError(f"SnakeSpec.{name}: got {getattr(self, name)!r}, allowed: True or False")
+        if self.solver not in SOLVERS:
+            raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
+        if self.substeps is not None:
+            _int_at_least("substeps", self.substeps, 1)
+            if self.graph_capture and self.substeps % 2:
+                raise SpecError(
+                    f"SnakeSpec.substeps: got {self.substeps}, allowed: an even number >= 2 while graph_capture "
+                    "is on (the two state buffers must line up after a control step)"
+                )
+        _positive("control_hz", self.control_hz)
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def dof(self) -> int:
+        """Joints (and links) in the whole snake, ``n * k``."""
+        return self.n * self.k
+
+    def axis_of(self, joint_in_fold: int) -> str:
+        """The axis letter of joint ``joint_in_fold`` (0..k-1) of any fold."""
+        return self.axis_pattern[joint_in_fold % len(self.axis_pattern)]
+
+    def resolved_solver(self, device: str) -> str:
+        """The solver actually used on ``device`` ("auto" → featherstone on CPU, mujoco on CUDA)."""
+        if self.solver != "auto":
+            return self.solver
+        return "mujoco" if str(device).startswith("cuda") else "featherstone"
+
+    def resolved_substeps(self, device: str) -> int:
+        """Substeps per control step for the solver used on ``device``."""
+        return self.substeps if self.substeps is not None else DEFAULT_SUBSTEPS[self.resolved_solver(device)]
+
+    @property
+    def control_dt(self) -> float:
+        """Duration of one control step [s]."""
+        return 1.0 / self.control_hz
+
+    @property
+    def target_low(self) -> float:
+        """Lowest joint target the drives receive [rad]."""
+        return self.limit_lower + self.target_margin
+
+    @property
+    def target_high(self) -> float:
+        """Highest joint target the drives receive [rad]."""
+        return self.limit_upper - self.target_margin
+
+    def fold(self) -> "SnakeSpec":
+        """The spec of one standalone grounded fold (n = 1) with the same geometry."""
+        return self.replace(n=1)
+
+    def replace(self, **changes) -> "SnakeSpec":
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """Plain-JSON form (round-trips through :meth:`from_dict`)."""
+        d = dataclasses.asdict(self)
+        d["axis_pattern"] = list(self.axis_pattern)
+        d["base_pose"] = list(self.base_pose)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SnakeSpec":
+        """Build from :meth:`to_dict` output; unknown keys raise :class:`SpecError`."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise SpecError(f"SnakeSpec: unknown field(s) {unknown}, allowed: {sorted(known)}")
+        return cls(**d)
+
+
+def _int_at_least(name: str, value, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: an integer >= {low}")
+
+
+def _finite(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: a finite number")
+
+
+def _positive(name: str, value) -> None:
+    _finite(name, value)
+    if value <= 0:
+        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: > 0")
+
+
+def _non_negative(name: str, value) -> None:
+    _finite(name, value)
+    if value < 0:
+        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: >= 0")
