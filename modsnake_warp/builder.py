@@ -51,6 +51,8 @@ def snake_builder(spec: SnakeSpec) -> newton.ModelBuilder:
                 limit_upper=spec.limit_upper,
                 target_ke=spec.target_ke,
                 target_kd=spec.target_kd,
+                limit_ke=spec.limit_ke,
+                limit_kd=spec.limit_kd,
                 armature=spec.armature,
                 actuator_mode=newton.JointTargetMode.POSITION,
                 label=f"fold{j // spec.k}_joint{j % spec.k}",

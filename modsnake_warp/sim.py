@@ -19,7 +19,9 @@ class Sim:
     Torch views (bound once, zero-copy, shapes with W = num_worlds, D = n * k):
 
     - ``joint_q``, ``joint_qd`` [W, D]: joint angles [rad] and rates [rad/s] of the current state;
-    - ``command`` [W, D]: joint targets [rad] written by the caller; clipped inside the limits on every step;
+    - ``command`` [W, D]: joint targets [rad] written by the caller;
+    - ``target`` [W, D]: what the drives track: ``command`` clipped inside the limits and slewed at most
+      ``max_target_rate`` (read it, don't write it);
     - ``body_q`` [W, D, 7]: link frames in world (px py pz qx qy qz qw);
     - ``fold_base``, ``fold_tip`` [W, n, 7]: each fold's base and tip frame in world (fold i+1's base is fold
       i's tip), refreshed after every step and reset.
@@ -38,6 +40,7 @@ class Sim:
             raise ValueError(
                 f"SnakeSpec.substeps: resolves to {self.substeps}, allowed: an even number while graph_capture is on"
             )
+        spec.check_explicit_stability(self.solver_name, self.substeps)
         self.sim_dt = spec.control_dt / self.substeps
 
         with wp.ScopedDevice(self.device):
@@ -60,6 +63,7 @@ class Sim:
         self.joint_qd = wp.to_torch(self.state_0.joint_qd).view(W, D)
         self.body_q = wp.to_torch(self.state_0.body_q).view(W, D, 7)
         self.command = wp.to_torch(self._command).view(W, D)
+        self.target = wp.to_torch(self.control.joint_target_q).view(W, D)
         self.fold_base = wp.to_torch(self._fold_base).view(W, n, 7)
         self.fold_tip = wp.to_torch(self._fold_tip).view(W, n, 7)
         self._mask_t = wp.to_torch(self._reset_mask)
@@ -100,6 +104,7 @@ class Sim:
             command=self._command,
             low=self.spec.target_low,
             high=self.spec.target_high,
+            max_delta=self.spec.max_target_rate * self.spec.control_dt,
             joint_target=self.control.joint_target_q,
             device=self.device,
         )
@@ -151,6 +156,7 @@ class Sim:
         self.joint_q[ids] = q.to(self.joint_q)
         self.joint_qd[ids] = qd.to(self.joint_qd)
         self.command[ids] = q.to(self.command)
+        self.target[ids] = q.to(self.target).clamp(self.spec.target_low, self.spec.target_high)
         self._mask_t.copy_(mask)
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=self._reset_mask)
         self._update_fold_frames()

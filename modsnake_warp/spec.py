@@ -40,8 +40,11 @@ class SnakeSpec:
     limit_lower: float = -1.5  # joint lower limit [rad]
     limit_upper: float = 1.5  # joint upper limit [rad]
     target_margin: float = 0.05  # targets are clipped this far inside the limits (drives chatter past them) [rad]
+    max_target_rate: float = 10.0  # drive targets slew at most this fast; big jumps whip the chain to NaN [rad/s]
     target_ke: float = 200.0  # PD position gain [N m / rad]
-    target_kd: float = 4.0  # PD velocity gain [N m s / rad]
+    target_kd: float = 8.0  # PD velocity gain (4 leaves the base joint ringing past 2 s) [N m s / rad]
+    limit_ke: float = 1000.0  # joint-limit spring; Newton's 1e4 is unstable at dt 2 ms on the tip link [N m / rad]
+    limit_kd: float = 10.0  # joint-limit damper [N m s / rad]
     armature: float = 0.01  # joint armature; Featherstone needs > 0 for a stable tip link [kg m^2]
     base_pose: tuple[float, ...] = field(default_factory=_upright)  # mount (px, py, pz, qx, qy, qz, qw) [m, -]
     gravity: bool = True  # gravity along world -z on or off
@@ -77,8 +80,11 @@ class SnakeSpec:
         _finite("target_margin", self.target_margin)
         if not 0.0 <= self.target_margin < half:
             raise SpecError(f"SnakeSpec.target_margin: got {self.target_margin}, allowed: [0, {half:g})")
+        _positive("max_target_rate", self.max_target_rate)
         _positive("target_ke", self.target_ke)
         _non_negative("target_kd", self.target_kd)
+        _positive("limit_ke", self.limit_ke)
+        _non_negative("limit_kd", self.limit_kd)
         _non_negative("armature", self.armature)
         if len(self.base_pose) != 7 or not all(math.isfinite(v) for v in self.base_pose):
             raise SpecError(f"SnakeSpec.base_pose: got {self.base_pose!r}, allowed: 7 finite floats (px py pz qx qy qz qw)")
@@ -133,6 +139,38 @@ class SnakeSpec:
     def target_high(self) -> float:
         """Highest joint target the drives receive [rad]."""
         return self.limit_upper - self.target_margin
+
+    def tip_inertia(self) -> float:
+        """Smallest inertia a joint drive sees: the last link about its own joint, plus armature [kg m^2]."""
+        r, L = self.link_radius, self.link_length
+        m_cyl = self.link_density * math.pi * r * r * L
+        m_sph = self.link_density * 4.0 / 3.0 * math.pi * r**3
+        # Roll (x) sees only the radius; a bending axis sees the length (cylinder + end caps about the joint).
+        roll = 0.5 * m_cyl * r * r + 0.4 * m_sph * r * r
+        bend = m_cyl * (L * L / 3.0 + r * r / 4.0) + m_sph * (0.4 * r * r + 0.5 * L * L)
+        smallest = roll if "x" in self.axis_pattern else bend
+        return self.armature + smallest
+
+    def check_explicit_stability(self, solver: str, substeps: int) -> None:
+        """Featherstone applies the PD drive explicitly: raise :class:`SpecError` where it would blow up.
+
+        Explicit damping is stable for ``kd * dt / I < 2`` and the spring for ``ke * dt^2 / I < 4`` (I the
+        smallest joint inertia, dt the physics step). MuJoCo integrates the drives implicitly and is exempt.
+        """
+        if solver != "featherstone":
+            return
+        inertia = self.tip_inertia()
+        dt = self.control_dt / substeps
+        kd_ratio = self.target_kd * dt / inertia
+        ke_ratio = self.target_ke * dt * dt / inertia
+        if kd_ratio >= 2.0 or ke_ratio >= 4.0:
+            need = math.ceil(max(self.target_kd * self.control_dt / (2.0 * inertia),
+                                 self.control_dt * math.sqrt(self.target_ke / (4.0 * inertia))))
+            need += need % 2
+            raise SpecError(
+                f"SnakeSpec.substeps: {substeps} gives dt={dt * 1e3:.2f} ms, too coarse for Featherstone's explicit "
+                f"drive (target_kd*dt/I={kd_ratio:.2f}, allowed < 2); allowed: substeps >= {need}, or more armature"
+            )
 
     def fold(self) -> "SnakeSpec":
         """The spec of one standalone grounded fold (n = 1) with the same geometry."""

@@ -1,0 +1,87 @@
+"""Slow, obvious NumPy references for the kernels: plain loops of joint rotations along the chain.
+
+Nothing here calls a kernel or Newton; everything is rebuilt from the SnakeSpec and the joint angles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+
+
+def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """3x3 rotation about the unit ``axis`` by ``angle`` (Rodrigues)."""
+    x, y, z = axis
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """3x3 matrix of a quaternion given as (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def homogeneous(R=None, p=None) -> np.ndarray:
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    if p is not None:
+        T[:3, 3] = p
+    return T
+
+
+def transform7_to_matrix(t) -> np.ndarray:
+    """4x4 matrix of a (px, py, pz, qx, qy, qz, qw) transform."""
+    t = np.asarray(t, dtype=np.float64)
+    return homogeneous(quat_to_matrix(t[3:]), t[:3])
+
+
+def chain_frames(spec, q):
+    """World frames of one snake for joint angles ``q`` [n*k].
+
+    Returns (fold_bases [n], fold_tips [n], links [n*k]) as lists of 4x4 matrices: a fold's base is where its
+    first joint sits (the mount for fold 0), a link frame is its joint frame after the rotation, a tip is the
+    end of the fold's last link.
+    """
+    T = transform7_to_matrix(spec.base_pose)
+    to_next = homogeneous(p=[spec.link_length, 0.0, 0.0])
+    bases, tips, links = [], [], []
+    for i in range(spec.n):
+        bases.append(T.copy())
+        for j in range(spec.k):
+            T = T @ homogeneous(rotation(AXES[spec.axis_of(j)], float(q[i * spec.k + j])))
+            links.append(T.copy())
+            T = T @ to_next
+        tips.append(T.copy())
+    return bases, tips, links
+
+
+def link_mass(spec) -> float:
+    """Mass of one capsule link of length L (cylinder of length L plus two half-spheres) [kg]."""
+    r, L = spec.link_radius, spec.link_length
+    return spec.link_density * (math.pi * r * r * L + 4.0 / 3.0 * math.pi * r**3)
+
+
+def gravity_torques(spec, q, g=9.81):
+    """Joint torques [n*k] that hold every link's weight at joint angles ``q``: -sum over outer links of
+    axis . ((com - pivot) x m g)."""
+    _, _, links = chain_frames(spec, q)
+    m = link_mass(spec)
+    weight = np.array([0.0, 0.0, -g]) * m
+    com = [T[:3, :3] @ np.array([0.5 * spec.link_length, 0.0, 0.0]) + T[:3, 3] for T in links]
+    tau = np.zeros(spec.dof)
+    for j, Tj in enumerate(links):
+        axis = Tj[:3, :3] @ AXES[spec.axis_of(j % spec.k)]
+        for l in range(j, spec.dof):
+            tau[j] -= axis @ np.cross(com[l] - Tj[:3, 3], weight)
+    return tau

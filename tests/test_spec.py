@@ -1,0 +1,68 @@
+"""SnakeSpec: defaults, and one clear error naming the field for each bad value."""
+
+import pytest
+
+from modsnake_warp import SnakeSpec, SpecError
+
+
+def test_defaults():
+    s = SnakeSpec()
+    assert (s.n, s.k, s.dof) == (2, 6, 12)
+    assert s.link_length == 0.1 and s.limit_lower == -1.5 and s.limit_upper == 1.5
+    assert s.armature == 0.01 and s.control_hz == 50.0
+    assert s.resolved_solver("cpu") == "featherstone" and s.resolved_solver("cuda:0") == "mujoco"
+    assert s.resolved_substeps("cpu") == 10 and s.resolved_substeps("cuda:0") == 4
+    assert [s.axis_of(j) for j in range(6)] == ["z", "y", "z", "y", "z", "y"]
+
+
+@pytest.mark.parametrize(
+    "changes, field, allowed",
+    [
+        ({"n": 0}, "n", ">= 1"),
+        ({"k": 0}, "k", ">= 1"),
+        ({"n": 1.5}, "n", "integer"),
+        ({"k": True}, "k", "integer"),
+        ({"link_length": 0.0}, "link_length", "> 0"),
+        ({"link_length": -0.1}, "link_length", "> 0"),
+        ({"link_radius": float("nan")}, "link_radius", "finite"),
+        ({"link_density": 0}, "link_density", "> 0"),
+        ({"axis_pattern": ("z", "w")}, "axis_pattern", "('x', 'y', 'z')"),
+        ({"axis_pattern": ()}, "axis_pattern", "non-empty"),
+        ({"limit_lower": 1.0, "limit_upper": 1.0}, "limit_lower", "limit_lower < limit_upper"),
+        ({"limit_lower": 2.0}, "limit_lower", "limit_lower < limit_upper"),
+        ({"target_margin": 1.5}, "target_margin", "[0, 1.5)"),
+        ({"target_margin": -0.1}, "target_margin", "[0, 1.5)"),
+        ({"target_ke": 0.0}, "target_ke", "> 0"),
+        ({"target_kd": -1.0}, "target_kd", ">= 0"),
+        ({"armature": -0.01}, "armature", ">= 0"),
+        ({"base_pose": (0, 0, 0)}, "base_pose", "7 finite floats"),
+        ({"base_pose": (0, 0, 0, 0, 0, 0, 2)}, "base_pose", "quaternion norm"),
+        ({"gravity": "yes"}, "gravity", "True or False"),
+        ({"solver": "xpbd"}, "solver", "'featherstone'"),
+        ({"substeps": 0}, "substeps", ">= 1"),
+        ({"substeps": 5}, "substeps", "even"),
+        ({"control_hz": 0.0}, "control_hz", "> 0"),
+    ],
+)
+def test_bad_values_name_field_and_range(changes, field, allowed):
+    with pytest.raises(SpecError) as e:
+        SnakeSpec(**changes)
+    msg = str(e.value)
+    assert f"SnakeSpec.{field}" in msg and allowed in msg
+    assert "\n" not in msg
+
+
+def test_odd_substeps_allowed_without_capture():
+    assert SnakeSpec(substeps=5, graph_capture=False).resolved_substeps("cpu") == 5
+
+
+def test_round_trip_and_unknown_key():
+    s = SnakeSpec(n=3, k=4, axis_pattern=("y",))
+    assert SnakeSpec.from_dict(s.to_dict()) == s
+    with pytest.raises(SpecError, match="unknown field.*'folds'"):
+        SnakeSpec.from_dict({"folds": 2})
+
+
+def test_fold_spec_keeps_geometry():
+    s = SnakeSpec(n=4, k=5, link_length=0.07).fold()
+    assert (s.n, s.k, s.link_length) == (1, 5, 0.07)
