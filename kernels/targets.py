@@ -35,3 +35,50 @@ def launch_clip_joint_targets(
         outputs=[joint_target],
         device=device or command.device,
     )
+
+
+@wp.kernel
+def apply_fold_actions(
+    raw_action: wp.array[float],
+    clip: float,
+    scale: float,
+    low: float,
+    high: float,
+    delta: int,
+    action: wp.array[float],
+    command: wp.array[float],
+):
+    """raw_action [W*n*k] policy output -> action [W*n*k] clipped to +-clip, command [W*n*k] rad:
+    delta=1: command += scale * action, else command = mid + action / clip * half-range; both kept in [low, high]."""
+    tid = wp.tid()
+    a = wp.clamp(raw_action[tid], -clip, clip)
+    if wp.isnan(a):
+        a = 0.0
+    action[tid] = a
+    if delta != 0:
+        c = command[tid] + scale * a
+    else:
+        c = 0.5 * (low + high) + 0.5 * (high - low) * a / clip
+    command[tid] = wp.clamp(c, low, high)
+
+
+def launch_apply_fold_actions(
+    *,
+    raw_action: wp.array,
+    clip: float,
+    scale: float,
+    low: float,
+    high: float,
+    delta: bool,
+    action: wp.array,
+    command: wp.array,
+    device=None,
+) -> None:
+    """Turn policy outputs into joint commands for every fold (flat arrays of length W*n*k)."""
+    wp.launch(
+        apply_fold_actions,
+        dim=raw_action.shape[0],
+        inputs=[raw_action, clip, scale, low, high, int(delta)],
+        outputs=[action, command],
+        device=device or command.device,
+    )

@@ -1,0 +1,95 @@
+"""Episode resets of the reach tasks: per-world seeded draws of start poses and reachable goals."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.func
+def axis_vector(code: int) -> wp.vec3:
+    """0, 1, 2 -> unit x, y, z."""
+    if code == 0:
+        return wp.vec3(1.0, 0.0, 0.0)
+    if code == 1:
+        return wp.vec3(0.0, 1.0, 0.0)
+    return wp.vec3(0.0, 0.0, 1.0)
+
+
+@wp.func
+def world_stream(seed: int, world: int, episode: int) -> wp.uint32:
+    """A random stream that depends only on (seed, world, episode): world 0 ignores how many worlds exist."""
+    s = wp.rand_init(seed, world)
+    return wp.rand_init(wp.int32(wp.randi(s)), episode)
+
+
+@wp.kernel
+def reset_reach_episodes(
+    done: wp.array[wp.int32],
+    seed: int,
+    axes: wp.array[wp.int32],
+    link_length: float,
+    goal_low: float,
+    goal_high: float,
+    init_low: float,
+    init_high: float,
+    episode: wp.array[wp.int32],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    command: wp.array[float],
+    joint_target: wp.array[float],
+    goal_in_base: wp.array2d[wp.vec3],
+    action: wp.array[float],
+    prev_action: wp.array[float],
+):
+    """done [W] -> for each done world: episode += 1, start pose q ~ U[init_low, init_high]^k at rest,
+    goal_in_base [W, 1] = tip of the fold (base frame) at joint angles ~ U[goal_low, goal_high]^k."""
+    env = wp.tid()
+    if done[env] == 0:
+        return
+    k = axes.shape[0]
+    ep = episode[env] + 1
+    episode[env] = ep
+    rng = world_stream(seed, env, ep)
+    T = wp.transform_identity()
+    step = wp.transform(wp.vec3(link_length, 0.0, 0.0), wp.quat_identity())
+    for j in range(k):
+        qg = wp.randf(rng, goal_low, goal_high)
+        T = T * wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis_vector(axes[j]), qg)) * step
+    goal_in_base[env, 0] = wp.transform_get_translation(T)
+    for j in range(k):
+        q = wp.randf(rng, init_low, init_high)
+        i = env * k + j
+        joint_q[i] = q
+        joint_qd[i] = 0.0
+        command[i] = q
+        joint_target[i] = q
+        action[i] = 0.0
+        prev_action[i] = 0.0
+
+
+def launch_reset_reach_episodes(
+    *,
+    done: wp.array,
+    seed: int,
+    axes: wp.array,
+    link_length: float,
+    goal_range: tuple[float, float],
+    init_range: tuple[float, float],
+    episode: wp.array,
+    joint_q: wp.array,
+    joint_qd: wp.array,
+    command: wp.array,
+    joint_target: wp.array,
+    goal_in_base: wp.array2d,
+    action: wp.array,
+    prev_action: wp.array,
+    device=None,
+) -> None:
+    """Start a new episode in every world whose ``done`` flag is set (single grounded fold per world)."""
+    wp.launch(
+        reset_reach_episodes,
+        dim=done.shape[0],
+        inputs=[done, seed, axes, link_length, *goal_range, *init_range],
+        outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, action, prev_action],
+        device=device or joint_q.device,
+    )
