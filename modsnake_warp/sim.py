@@ -157,6 +157,11 @@ class Sim:
         self.joint_qd[ids] = qd.to(self.joint_qd)
         self.command[ids] = q.to(self.command)
         self.target[ids] = q.to(self.target).clamp(self.spec.target_low, self.spec.target_high)
+        self.refresh(mask)
+
+    def refresh(self, mask: torch.Tensor) -> None:
+        """After ``joint_q`` / ``joint_qd`` of the worlds in ``mask`` [W] bool were written in place: recompute
+        their link frames (forward kinematics) and every fold frame. Other worlds' link frames are untouched."""
         self._mask_t.copy_(mask)
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=self._reset_mask)
         self._update_fold_frames()

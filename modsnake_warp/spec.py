@@ -12,13 +12,16 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from . import validate as v
+from .validate import ConfigError
+
 SOLVERS = ("auto", "featherstone", "mujoco")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4}
 
 
-class SpecError(ValueError):
-    """A configuration value is out of its allowed range; the message names the field and the range."""
+class SpecError(ConfigError):
+    """A SnakeSpec value is out of its allowed range; the message names the field and the range."""
 
 
 def _upright() -> tuple[float, ...]:
@@ -56,54 +59,61 @@ class SnakeSpec:
 
     def __post_init__(self):
         self.axis_pattern = tuple(self.axis_pattern)
-        self.base_pose = tuple(float(v) for v in self.base_pose)
-        self.validate()
+        self.base_pose = tuple(self.base_pose)
+        self.base_pose = tuple(float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in self.base_pose)
+        try:
+            self.validate()
+        except SpecError:
+            raise
+        except ConfigError as e:  # from the shared checks: keep one error type for the spec
+            raise SpecError(str(e)) from None
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
         """Raise :class:`SpecError` naming the first field that is out of range."""
-        _int_at_least("n", self.n, 1)
-        _int_at_least("k", self.k, 1)
-        _positive("link_length", self.link_length)
-        _positive("link_radius", self.link_radius)
-        _positive("link_density", self.link_density)
+        v.int_at_least("SnakeSpec.n", self.n, 1)
+        v.int_at_least("SnakeSpec.k", self.k, 1)
+        v.positive("SnakeSpec.link_length", self.link_length)
+        v.positive("SnakeSpec.link_radius", self.link_radius)
+        v.positive("SnakeSpec.link_density", self.link_density)
         if len(self.axis_pattern) < 1 or any(a not in AXES for a in self.axis_pattern):
             raise SpecError(f"SnakeSpec.axis_pattern: got {self.axis_pattern!r}, allowed: a non-empty tuple of {AXES}")
-        _finite("limit_lower", self.limit_lower)
-        _finite("limit_upper", self.limit_upper)
+        v.finite("SnakeSpec.limit_lower", self.limit_lower)
+        v.finite("SnakeSpec.limit_upper", self.limit_upper)
         if not self.limit_lower < self.limit_upper:
             raise SpecError(
                 f"SnakeSpec.limit_lower: got {self.limit_lower} >= limit_upper {self.limit_upper}, "
                 "allowed: limit_lower < limit_upper"
             )
         half = 0.5 * (self.limit_upper - self.limit_lower)
-        _finite("target_margin", self.target_margin)
+        v.finite("SnakeSpec.target_margin", self.target_margin)
         if not 0.0 <= self.target_margin < half:
             raise SpecError(f"SnakeSpec.target_margin: got {self.target_margin}, allowed: [0, {half:g})")
-        _positive("max_target_rate", self.max_target_rate)
-        _positive("target_ke", self.target_ke)
-        _non_negative("target_kd", self.target_kd)
-        _positive("limit_ke", self.limit_ke)
-        _non_negative("limit_kd", self.limit_kd)
-        _non_negative("armature", self.armature)
-        if len(self.base_pose) != 7 or not all(math.isfinite(v) for v in self.base_pose):
+        v.positive("SnakeSpec.max_target_rate", self.max_target_rate)
+        v.positive("SnakeSpec.target_ke", self.target_ke)
+        v.non_negative("SnakeSpec.target_kd", self.target_kd)
+        v.positive("SnakeSpec.limit_ke", self.limit_ke)
+        v.non_negative("SnakeSpec.limit_kd", self.limit_kd)
+        v.non_negative("SnakeSpec.armature", self.armature)
+        if len(self.base_pose) != 7 or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in self.base_pose
+        ):
             raise SpecError(f"SnakeSpec.base_pose: got {self.base_pose!r}, allowed: 7 finite floats (px py pz qx qy qz qw)")
         qn = math.sqrt(sum(v * v for v in self.base_pose[3:]))
         if abs(qn - 1.0) > 1e-4:
             raise SpecError(f"SnakeSpec.base_pose: quaternion norm is {qn:.6f}, allowed: 1 (within 1e-4)")
         for name in ("gravity", "gravity_compensation", "graph_capture"):
-            if not isinstance(getattr(self, name), bool):
-                raise SpecError(f"SnakeSpec.{name}: got {getattr(self, name)!r}, allowed: True or False")
+            v.boolean(f"SnakeSpec.{name}", getattr(self, name))
         if self.solver not in SOLVERS:
             raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
         if self.substeps is not None:
-            _int_at_least("substeps", self.substeps, 1)
+            v.int_at_least("SnakeSpec.substeps", self.substeps, 1)
             if self.graph_capture and self.substeps % 2:
                 raise SpecError(
                     f"SnakeSpec.substeps: got {self.substeps}, allowed: an even number >= 2 while graph_capture "
                     "is on (the two state buffers must line up after a control step)"
                 )
-        _positive("control_hz", self.control_hz)
+        v.positive("SnakeSpec.control_hz", self.control_hz)
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -190,30 +200,9 @@ class SnakeSpec:
     @classmethod
     def from_dict(cls, d: dict) -> "SnakeSpec":
         """Build from :meth:`to_dict` output; unknown keys raise :class:`SpecError`."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise SpecError(f"SnakeSpec: unknown field(s) {unknown}, allowed: {sorted(known)}")
-        return cls(**d)
-
-
-def _int_at_least(name: str, value, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: an integer >= {low}")
-
-
-def _finite(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: a finite number")
-
-
-def _positive(name: str, value) -> None:
-    _finite(name, value)
-    if value <= 0:
-        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: > 0")
-
-
-def _non_negative(name: str, value) -> None:
-    _finite(name, value)
-    if value < 0:
-        raise SpecError(f"SnakeSpec.{name}: got {value!r}, allowed: >= 0")
+        try:
+            return v.from_dict(cls, d, "SnakeSpec")
+        except SpecError:
+            raise
+        except ConfigError as e:
+            raise SpecError(str(e)) from None

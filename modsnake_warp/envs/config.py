@@ -1,0 +1,59 @@
+"""Task configuration of the reach environments (episode, actions, observations, rewards, sampling)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from .. import validate as v
+
+
+@dataclass(kw_only=True)
+class ReachConfig:
+    """Reach task settings shared by the local, reuse and flat envs. Validated on construction."""
+
+    episode_s: float = 2.0  # episode length; success is judged at its end [s]
+    success_threshold: float = 0.02  # tip within this distance of the goal at the end counts as success [m]
+    action_mode: str = "delta"  # "delta": target += action_scale * a; "absolute": a in [-1, 1] spans the range
+    action_scale: float = 0.1  # joint-target change per unit action and control step (delta mode) [rad]
+    action_clip: float = 1.0  # policy outputs are clipped to +-action_clip [-]
+    qd_scale: float = 0.1  # joint rates enter the observation times this [s]
+    err_scale: float = 0.03  # tanh((goal - tip) / err_scale) observation: resolution near the goal [m]
+    goal_q_scale: float = 1.0  # goals: tip at joint angles ~ U(goal_q_scale * target range) [-]
+    init_q_scale: float = 0.0  # start poses: joint angles ~ U(init_q_scale * target range); 0 = straight [-]
+    w_distance: float = 1.0  # reward -w * distance [1/m]
+    w_proximity: float = 1.0  # reward w * (1 - tanh(distance / proximity_scale)) [-]
+    proximity_scale: float = 0.01  # [m]
+    w_progress: float = 0.0  # reward w * (previous distance - distance) [1/m]
+    w_action_rate: float = 0.001  # reward -w * |a - a_prev|^2 [-]
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`~modsnake_warp.validate.ConfigError` naming the first bad field."""
+        v.positive("ReachConfig.episode_s", self.episode_s)
+        v.positive("ReachConfig.success_threshold", self.success_threshold)
+        v.one_of("ReachConfig.action_mode", self.action_mode, ("delta", "absolute"))
+        v.positive("ReachConfig.action_scale", self.action_scale)
+        v.positive("ReachConfig.action_clip", self.action_clip)
+        v.positive("ReachConfig.qd_scale", self.qd_scale)
+        v.positive("ReachConfig.err_scale", self.err_scale)
+        v.in_range("ReachConfig.goal_q_scale", self.goal_q_scale, 0.0, 1.0)
+        v.in_range("ReachConfig.init_q_scale", self.init_q_scale, 0.0, 1.0)
+        for name in ("w_distance", "w_proximity", "w_progress", "w_action_rate"):
+            v.non_negative(f"ReachConfig.{name}", getattr(self, name))
+        v.positive("ReachConfig.proximity_scale", self.proximity_scale)
+
+    def episode_steps(self, control_hz: float) -> int:
+        """Control steps per episode (at least 1)."""
+        return max(1, round(self.episode_s * control_hz))
+
+    def to_dict(self) -> dict:
+        """Plain-JSON form."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ReachConfig":
+        """Build from :meth:`to_dict` output; unknown keys raise ConfigError."""
+        return v.from_dict(cls, d, "ReachConfig")

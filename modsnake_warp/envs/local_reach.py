@@ -1,0 +1,145 @@
+"""LocalReachEnv: layer 1 of the method, goal-conditioned reach of one standalone grounded fold."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from ..kernels.fold_frames import launch_fold_points_to_world
+from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
+from ..kernels.resets import launch_reset_reach_episodes
+from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
+from ..kernels.targets import launch_apply_fold_actions
+from ..sim import Sim
+from ..spec import SnakeSpec
+from .config import ReachConfig
+
+AXIS_CODE = {"x": 0, "y": 1, "z": 2}
+
+
+class LocalReachEnv(VecEnv):
+    """``num_envs`` grounded folds of ``spec.k`` joints, each reaching a goal drawn in its base frame.
+
+    Observation group ``"policy"`` [num_envs, 3k+12] (see :mod:`modsnake_warp.kernels.observations`), all in the
+    fold's base frame. Actions [num_envs, k]: joint-target deltas (or absolute targets), clipped inside the
+    limits. Episodes last ``cfg.episode_s``; every termination is a time-out (``extras["time_outs"]``); success
+    is the tip within ``cfg.success_threshold`` of the goal at the last step. Goals and start poses come from a
+    per-world random stream of ``seed``, so world w sees the same goals whatever the batch size.
+    """
+
+    def __init__(self, spec: SnakeSpec, cfg: ReachConfig | None = None, num_envs: int = 512, device: str = "cpu",
+                 seed: int = 0):
+        self.spec = spec.fold()
+        self.cfg = cfg or ReachConfig()
+        self.sim = Sim(self.spec, num_envs, device)
+        self.seed = int(seed)
+        self.num_envs = num_envs
+        self.num_actions = self.spec.k
+        self.max_episode_length = self.cfg.episode_steps(self.spec.control_hz)
+        self.device = self.sim.joint_q.device
+        self.obs_dim = fold_obs_dim(self.spec.k)
+        W, k = num_envs, self.spec.k
+        wd = self.sim.device
+        self._axes = wp.array([AXIS_CODE[self.spec.axis_of(j)] for j in range(k)], dtype=wp.int32, device=wd)
+        self._raw_action = wp.zeros(W * k, dtype=float, device=wd)
+        self._action = wp.zeros(W * k, dtype=float, device=wd)
+        self._prev_action = wp.zeros(W * k, dtype=float, device=wd)
+        self._goal = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
+        self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
+        self._tip = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
+        self._dist = wp.zeros((W, 1), dtype=float, device=wd)
+        self._prev_dist = wp.zeros((W, 1), dtype=float, device=wd)
+        self._reward = wp.zeros((W, 1), dtype=float, device=wd)
+        self._terms = wp.zeros((W, 1, len(REWARD_TERMS)), dtype=float, device=wd)
+        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._done = wp.zeros(W, dtype=wp.int32, device=wd)
+        # Zero-copy torch views, bound once.
+        self.raw_action = wp.to_torch(self._raw_action).view(W, k)
+        self.obs = wp.to_torch(self._obs)
+        self.goal = wp.to_torch(self._goal).view(W, 3)
+        self.tip = wp.to_torch(self._tip).view(W, 3)
+        self.dist = wp.to_torch(self._dist).view(W)
+        self.prev_dist = wp.to_torch(self._prev_dist).view(W)
+        self.reward = wp.to_torch(self._reward).view(W)
+        self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
+        self.done_flags = wp.to_torch(self._done)
+        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
+        lo, hi = self.spec.target_low, self.spec.target_high
+        self._goal_range = (self.cfg.goal_q_scale * lo, self.cfg.goal_q_scale * hi)
+        self._init_range = (self.cfg.init_q_scale * lo, self.cfg.init_q_scale * hi)
+        self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
+
+    # ------------------------------------------------------------------ VecEnv API
+    def get_observations(self) -> TensorDict:
+        """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
+        return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
+
+    def step(self, actions: torch.Tensor):
+        """Apply ``actions`` [num_envs, k], advance one control step; returns (obs, rewards, dones, extras)."""
+        self.raw_action.copy_(actions.view(self.num_envs, self.num_actions))
+        launch_apply_fold_actions(
+            raw_action=self._raw_action, clip=self.cfg.action_clip, scale=self.cfg.action_scale,
+            low=self.spec.target_low, high=self.spec.target_high, delta=self.cfg.action_mode == "delta",
+            action=self._action, command=self.sim._command, device=self.sim.device,
+        )
+        self.sim.step()
+        self._observe()
+        c = self.cfg
+        launch_compute_reach_rewards(
+            dist=self._dist, action=self._action, k=self.spec.k, w_distance=c.w_distance,
+            w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
+            w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_action,
+            reward=self._reward, terms=self._terms, device=self.sim.device,
+        )
+        rewards = self.reward.clone()
+        self.episode_length_buf += 1
+        done = self.episode_length_buf >= self.max_episode_length
+        log = {f"/reward/{name}": self.terms[:, i].mean() for i, name in enumerate(REWARD_TERMS)}
+        log["/distance"] = self.dist.mean()
+        if bool(done.any()):
+            log["/success_rate"] = (self.dist[done] < c.success_threshold).float().mean()
+            log["/final_distance"] = self.dist[done].mean()
+            self.last_final_dist = self.dist[done].clone()
+            self._reset(done)
+        extras = {"time_outs": done.clone(), "log": log}
+        return self.get_observations(), rewards, done.clone(), extras
+
+    def restart(self) -> TensorDict:
+        """Start every world over from episode 0 of its stream: the same goals as right after construction."""
+        wp.to_torch(self._episode).zero_()
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self.get_observations()
+
+    # ------------------------------------------------------------------ internals
+    def _observe(self) -> None:
+        s = self.sim
+        launch_compute_fold_observations(
+            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
+            goal_in_base=self._goal, action=self._action, k=self.spec.k, qd_scale=self.cfg.qd_scale,
+            err_scale=self.cfg.err_scale, obs=self._obs, tip_in_base=self._tip, dist=self._dist, device=s.device,
+        )
+
+    def _reset(self, mask: torch.Tensor) -> None:
+        s = self.sim
+        self.done_flags.copy_(mask)
+        launch_reset_reach_episodes(
+            done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
+            goal_range=self._goal_range, init_range=self._init_range, episode=self._episode,
+            joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
+            joint_target=s.control.joint_target_q, goal_in_base=self._goal, action=self._action,
+            prev_action=self._prev_action, device=s.device,
+        )
+        s.refresh(mask)
+        self._observe()
+        self.prev_dist[mask] = self.dist[mask]
+        self.episode_length_buf[mask] = 0
+
+    def goal_world(self) -> torch.Tensor:
+        """Goals in world coordinates [num_envs, 3] (for display and export)."""
+        out = wp.zeros((self.num_envs, 1), dtype=wp.vec3, device=self.sim.device)
+        launch_fold_points_to_world(
+            fold_base=self.sim._fold_base, points_in_fold=self._goal, points_world=out, device=self.sim.device
+        )
+        return wp.to_torch(out).view(self.num_envs, 3)

@@ -1,0 +1,68 @@
+"""One-line configuration errors that name the field and its allowed range."""
+
+from __future__ import annotations
+
+import math
+
+
+class ConfigError(ValueError):
+    """A configuration value (spec, env config, preset, CLI flag, file) is out of range; the message says
+    which field and what is allowed, on one line."""
+
+
+def int_at_least(where: str, value, low: int) -> None:
+    """``value`` must be an int (not bool) >= ``low``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"{where}: got {value!r}, allowed: an integer >= {low}")
+
+
+def finite(where: str, value) -> None:
+    """``value`` must be a finite real number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{where}: got {value!r}, allowed: a finite number")
+
+
+def positive(where: str, value) -> None:
+    """``value`` must be a finite number > 0."""
+    finite(where, value)
+    if value <= 0:
+        raise ConfigError(f"{where}: got {value!r}, allowed: > 0")
+
+
+def non_negative(where: str, value) -> None:
+    """``value`` must be a finite number >= 0."""
+    finite(where, value)
+    if value < 0:
+        raise ConfigError(f"{where}: got {value!r}, allowed: >= 0")
+
+
+def in_range(where: str, value, low: float, high: float) -> None:
+    """``value`` must be a finite number in the closed interval [low, high]."""
+    finite(where, value)
+    if not low <= value <= high:
+        raise ConfigError(f"{where}: got {value!r}, allowed: [{low:g}, {high:g}]")
+
+
+def one_of(where: str, value, allowed) -> None:
+    """``value`` must be one of ``allowed``."""
+    if value not in allowed:
+        raise ConfigError(f"{where}: got {value!r}, allowed: {tuple(allowed)}")
+
+
+def boolean(where: str, value) -> None:
+    """``value`` must be True or False."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where}: got {value!r}, allowed: True or False")
+
+
+def from_dict(cls, d: dict, where: str):
+    """Build dataclass ``cls`` from ``d``, refusing unknown keys with the list of known ones."""
+    import dataclasses
+
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where}: got {type(d).__name__}, allowed: a mapping of field names to values")
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {unknown}, allowed: {sorted(known)}")
+    return cls(**d)

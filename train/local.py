@@ -1,0 +1,38 @@
+"""Preset of layer 1: the local goal-conditioned reach policy of one grounded fold (data, not code)."""
+
+PRESET = {
+    "num_envs": 512,  # parallel worlds
+    "iterations": 300,  # PPO iterations (num_envs * num_steps_per_env env steps each)
+    "seed": 0,
+    "eval_every": 25,  # held-out evaluation every N iterations (0 = only at the end)
+    "eval_episodes": 1000,  # held-out goals per evaluation
+    "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
+    "reach": {},  # ReachConfig overrides
+    "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
+        "num_steps_per_env": 24,
+        "save_interval": 50,
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [128, 128],
+            "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "scalar"},
+        },
+        "critic": {"class_name": "MLPModel", "hidden_dims": [128, 128], "activation": "elu", "obs_normalization": True},
+        "algorithm": {
+            "class_name": "PPO",
+            "learning_rate": 1.0e-3,
+            "schedule": "adaptive",
+            "desired_kl": 0.01,
+            "entropy_coef": 0.005,
+            "num_learning_epochs": 5,
+            "num_mini_batches": 4,
+            "gamma": 0.99,
+            "lam": 0.95,
+            "clip_param": 0.2,
+            "value_loss_coef": 1.0,
+            "max_grad_norm": 1.0,
+        },
+    },
+}

@@ -1,0 +1,110 @@
+"""A thin PPO loop over rsl-rl's OnPolicyRunner: the same update, plus progress lines, held-out evaluation
+hooks, step/time accounting and checkpoints that carry them (so a run can resume)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import time
+from dataclasses import dataclass, field
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from modsnake_warp.validate import ConfigError
+
+
+@dataclass
+class TrainState:
+    """What a run has done so far (saved in every checkpoint's ``infos``)."""
+
+    iteration: int = 0  # PPO iterations done
+    env_steps: int = 0  # environment control steps collected (all worlds)
+    wall_s: float = 0.0  # training wall time [s]
+    history: list = field(default_factory=list)  # held-out evaluations: dicts with env_steps, wall_s, success_rate
+
+
+class PPOTrainer:
+    """rsl-rl PPO on ``env`` with ``runner_cfg`` (rsl-rl 5.5.1 dict). TensorBoard goes to ``log_dir`` if given."""
+
+    def __init__(self, env, runner_cfg: dict, log_dir: str | None = None, device: str = "cpu"):
+        self.env = env
+        cfg = {**runner_cfg, "algorithm": dict(runner_cfg["algorithm"])}
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models; our summary is shorter
+                self.runner = OnPolicyRunner(env, cfg, log_dir=log_dir, device=str(device))
+        except (TypeError, ValueError, KeyError, AttributeError, ImportError) as e:
+            raise ConfigError(f"preset.runner: rsl-rl rejected the configuration: {type(e).__name__}: {e}") from None
+        self.alg = self.runner.alg
+        self.state = TrainState()
+        self.steps_per_iteration = env.num_envs * cfg["num_steps_per_env"]
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str) -> None:
+        """Write an rsl-rl checkpoint (models, optimizer, normalizers) with this run's :class:`TrainState`."""
+        self.runner.current_learning_iteration = self.state.iteration
+        tmp = f"{path}.tmp"
+        self.runner.save(tmp, infos={"train_state": vars(self.state)})
+        os.replace(tmp, path)
+
+    def load(self, path: str) -> None:
+        """Resume from a checkpoint written by :meth:`save`; a missing or corrupt file raises ConfigError."""
+        if not os.path.isfile(path):
+            raise ConfigError(f"checkpoint: {path} does not exist, allowed: a model.pt written by 'modsnake train'")
+        try:
+            infos = self.runner.load(path, map_location=str(self.env.device))
+        except Exception as e:  # noqa: BLE001  (torch/rsl-rl raise many types for a bad file)
+            raise ConfigError(f"checkpoint: {path} could not be loaded ({type(e).__name__}: {e})") from None
+        saved = (infos or {}).get("train_state")
+        if saved is None:
+            raise ConfigError(f"checkpoint: {path} has no train_state, allowed: a model.pt written by 'modsnake train'")
+        self.state = TrainState(**saved)
+
+    def policy(self):
+        """The current deterministic actor (an rsl-rl MLPModel taking the observation TensorDict)."""
+        return self.alg.get_policy()
+
+    # ------------------------------------------------------------------ training
+    def learn(self, iterations: int, on_iteration=None) -> TrainState:
+        """Run ``iterations`` PPO iterations. ``on_iteration(trainer, info)`` is called after each one with
+        ``info = {"iteration", "env_steps", "wall_s", "train_success", "mean_reward", "collect_s", "learn_s"}``."""
+        runner, alg, env = self.runner, self.alg, self.env
+        obs = env.get_observations().to(runner.device)
+        alg.train_mode()
+        runner.logger.init_logging_writer()
+        for _ in range(iterations):
+            t0 = time.time()
+            successes, rewards = [], []
+            with torch.inference_mode():
+                for _ in range(runner.cfg["num_steps_per_env"]):
+                    actions = alg.act(obs)
+                    obs, rew, dones, extras = env.step(actions.to(env.device))
+                    obs, rew, dones = obs.to(runner.device), rew.to(runner.device), dones.to(runner.device)
+                    alg.process_env_step(obs, rew, dones, extras)
+                    runner.logger.process_env_step(rew, dones, extras, None)
+                    rewards.append(rew.mean())
+                    if "/success_rate" in extras["log"]:
+                        successes.append(float(extras["log"]["/success_rate"]))
+                t1 = time.time()
+                alg.compute_returns(obs)
+            loss = alg.update()
+            t2 = time.time()
+            st = self.state
+            with contextlib.redirect_stdout(io.StringIO()):  # keep TensorBoard, drop rsl-rl's console block
+                runner.logger.log(
+                    it=st.iteration, start_it=0, total_it=st.iteration + 1, collect_time=t1 - t0, learn_time=t2 - t1,
+                    loss_dict=loss, learning_rate=alg.learning_rate, action_std=alg.get_policy().output_std,
+                    rnd_weight=None,
+                )
+            st.iteration += 1
+            st.env_steps += self.steps_per_iteration
+            st.wall_s += t2 - t0
+            if on_iteration is not None:
+                on_iteration(self, {
+                    "iteration": st.iteration, "env_steps": st.env_steps, "wall_s": st.wall_s,
+                    "train_success": sum(successes) / len(successes) if successes else None,
+                    "mean_reward": float(torch.stack(rewards).mean()), "collect_s": t1 - t0, "learn_s": t2 - t1,
+                })
+        runner.logger.stop_logging_writer() if runner.logger.writer is not None else None
+        return self.state

@@ -1,0 +1,44 @@
+"""Look up a preset by stage name and apply overrides, refusing unknown keys with the allowed ones."""
+
+from __future__ import annotations
+
+import copy
+
+from modsnake_warp.validate import ConfigError, int_at_least
+
+STAGES = ("local",)
+
+
+def load_preset(stage: str) -> dict:
+    """A deep copy of the preset of ``stage`` (one of :data:`STAGES`)."""
+    if stage not in STAGES:
+        raise ConfigError(f"preset: got {stage!r}, allowed: {STAGES}")
+    if stage == "local":
+        from .local import PRESET
+    return copy.deepcopy(PRESET)
+
+
+def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
+    """Recursively apply ``overrides`` to ``preset``; a key the preset lacks raises ConfigError (except in the
+    free-form "spec" / "reach" sections, which their dataclasses validate)."""
+    out = copy.deepcopy(preset)
+    for key, value in overrides.items():
+        if key not in out:
+            raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
+        if isinstance(out[key], dict) and isinstance(value, dict) and key not in ("spec", "reach"):
+            out[key] = merge(out[key], value, f"{where}.{key}")
+        elif key in ("spec", "reach"):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
+
+
+def check_counts(preset: dict) -> None:
+    """The counts a run needs must be positive."""
+    int_at_least("preset.num_envs", preset["num_envs"], 1)
+    int_at_least("preset.iterations", preset["iterations"], 1)
+    int_at_least("preset.eval_episodes", preset["eval_episodes"], 1)
+    int_at_least("preset.eval_every", preset["eval_every"], 0)
+    int_at_least("preset.runner.num_steps_per_env", preset["runner"]["num_steps_per_env"], 1)
+    int_at_least("preset.runner.save_interval", preset["runner"]["save_interval"], 1)
