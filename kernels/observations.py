@@ -78,3 +78,79 @@ def launch_compute_fold_observations(
         outputs=[obs, tip_in_base, dist],
         device=device or obs.device,
     )
+
+
+def global_obs_dim(n: int, k: int, theta_per_fold: int) -> int:
+    """Length of the global policy's observation row."""
+    return 12 + 6 * n + 2 * n * k + n * theta_per_fold
+
+
+@wp.kernel
+def compute_global_observations(
+    fold_base: wp.array2d[wp.transform],
+    fold_tip: wp.array2d[wp.transform],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    goal_world: wp.array[wp.vec3],
+    theta: wp.array[float],
+    qd_scale: float,
+    err_scale: float,
+    obs: wp.array2d[float],
+    dist: wp.array2d[float],
+):
+    """fold_base, fold_tip [W, n] world; joint_q/qd [W*n*k]; goal_world [W]; theta [W*n*P] -> obs [W, G]:
+    [goal, last tip, goal - tip, tanh((goal - tip) / err_scale)] in the mount frame (12), then per fold
+    [tip in the mount frame, goal in the fold's base frame] (6n), q (nk), qd * qd_scale (nk), theta (nP);
+    dist [W, 1] = last tip to goal [m]."""
+    env = wp.tid()
+    n = fold_base.shape[1]
+    D = joint_q.shape[0] // fold_base.shape[0]
+    T = theta.shape[0] // fold_base.shape[0]
+    mount_inv = wp.transform_inverse(fold_base[env, 0])
+    g = goal_world[env]
+    goal = wp.transform_point(mount_inv, g)
+    tip = wp.transform_point(mount_inv, wp.transform_get_translation(fold_tip[env, n - 1]))
+    err = goal - tip
+    for i in range(3):
+        obs[env, i] = goal[i]
+        obs[env, 3 + i] = tip[i]
+        obs[env, 6 + i] = err[i]
+        obs[env, 9 + i] = wp.tanh(err[i] / err_scale)
+    for f in range(n):
+        t = wp.transform_point(mount_inv, wp.transform_get_translation(fold_tip[env, f]))
+        gb = wp.transform_point(wp.transform_inverse(fold_base[env, f]), g)
+        for i in range(3):
+            obs[env, 12 + 6 * f + i] = t[i]
+            obs[env, 15 + 6 * f + i] = gb[i]
+    c = 12 + 6 * n
+    for j in range(D):
+        obs[env, c + j] = joint_q[env * D + j]
+        obs[env, c + D + j] = joint_qd[env * D + j] * qd_scale
+    c = c + 2 * D
+    for p in range(T):
+        obs[env, c + p] = theta[env * T + p]
+    dist[env, 0] = wp.length(err)
+
+
+def launch_compute_global_observations(
+    *,
+    fold_base: wp.array2d,
+    fold_tip: wp.array2d,
+    joint_q: wp.array,
+    joint_qd: wp.array,
+    goal_world: wp.array,
+    theta: wp.array,
+    qd_scale: float,
+    err_scale: float,
+    obs: wp.array2d,
+    dist: wp.array2d,
+    device=None,
+) -> None:
+    """Fill the global observation ``obs`` [W, G] and the last tip's distance ``dist`` [W, 1]."""
+    wp.launch(
+        compute_global_observations,
+        dim=fold_base.shape[0],
+        inputs=[fold_base, fold_tip, joint_q, joint_qd, goal_world, theta, qd_scale, err_scale],
+        outputs=[obs, dist],
+        device=device or obs.device,
+    )

@@ -32,17 +32,20 @@ def reset_reach_episodes(
     goal_high: float,
     init_low: float,
     init_high: float,
+    joint_X_p: wp.array[wp.transform],
     episode: wp.array[wp.int32],
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
     command: wp.array[float],
     joint_target: wp.array[float],
     goal_in_base: wp.array2d[wp.vec3],
+    goal_world: wp.array[wp.vec3],
     action: wp.array[float],
     prev_action: wp.array[float],
 ):
-    """done [W] -> for each done world: episode += 1, start pose q ~ U[init_low, init_high]^k at rest,
-    goal_in_base [W, 1] = tip of the fold (base frame) at joint angles ~ U[goal_low, goal_high]^k."""
+    """done [W] -> for each done world: episode += 1, start pose q ~ U[init_low, init_high]^D at rest, and a
+    goal at the chain's tip for joint angles ~ U[goal_low, goal_high]^D (D = len(axes), the world's whole
+    chain): goal_in_base [W, 1] in the mount frame, goal_world [W] (mount = joint_X_p of the world's root)."""
     env = wp.tid()
     if done[env] == 0:
         return
@@ -56,6 +59,7 @@ def reset_reach_episodes(
         qg = wp.randf(rng, goal_low, goal_high)
         T = T * wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis_vector(axes[j]), qg)) * step
     goal_in_base[env, 0] = wp.transform_get_translation(T)
+    goal_world[env] = wp.transform_point(joint_X_p[env * k], wp.transform_get_translation(T))
     for j in range(k):
         q = wp.randf(rng, init_low, init_high)
         i = env * k + j
@@ -75,21 +79,23 @@ def launch_reset_reach_episodes(
     link_length: float,
     goal_range: tuple[float, float],
     init_range: tuple[float, float],
+    joint_X_p: wp.array,
     episode: wp.array,
     joint_q: wp.array,
     joint_qd: wp.array,
     command: wp.array,
     joint_target: wp.array,
     goal_in_base: wp.array2d,
+    goal_world: wp.array,
     action: wp.array,
     prev_action: wp.array,
     device=None,
 ) -> None:
-    """Start a new episode in every world whose ``done`` flag is set (single grounded fold per world)."""
+    """Start a new episode in every world whose ``done`` flag is set (one serial chain of len(axes) per world)."""
     wp.launch(
         reset_reach_episodes,
         dim=done.shape[0],
-        inputs=[done, seed, axes, link_length, *goal_range, *init_range],
-        outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, action, prev_action],
+        inputs=[done, seed, axes, link_length, *goal_range, *init_range, joint_X_p],
+        outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, goal_world, action, prev_action],
         device=device or joint_q.device,
     )

@@ -4,14 +4,15 @@ held-out goals, and write the output directory (checkpoint, TorchScript policy, 
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 import time
 
 import torch
 
-from .envs import LocalReachEnv, ReachConfig
+from .envs import LocalReachEnv, ReachConfig, ReuseConfig, ReuseEnv
 from .evaluate import HELD_OUT_SEED, run_episodes
-from .policy_io import write_json
+from .policy_io import load_policy_dir, write_json
 from .spec import SnakeSpec
 from .validate import ConfigError
 
@@ -45,15 +46,43 @@ def steps_to(history: list, rate: float):
     return None, None
 
 
-def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None, num_envs=None,
-                iterations=None, resume: bool = False, quiet: bool = False) -> dict:
-    """Train layer 1 (one grounded fold) into ``out``; returns the metrics written to ``out/metrics.json``."""
+def stage_spec(stage: str, preset: dict) -> SnakeSpec:
+    """The snake a stage trains on: one grounded fold for "local", the n-fold snake otherwise."""
+    spec = SnakeSpec.from_dict(preset["spec"])
+    return spec.fold() if stage == "local" else spec
+
+
+def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: str, seed: int, local=None):
+    """The training / evaluation env of ``stage`` from its resolved config (``config["reach"]`` etc.)."""
+    reach = ReachConfig.from_dict(config["reach"])
+    if stage == "local":
+        return LocalReachEnv(spec, reach, num_envs, device, seed=seed)
+    if stage == "global":
+        return ReuseEnv(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
+    raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global')")
+
+
+def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
+                num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
+                quiet: bool = False) -> dict:
+    """Train ``stage`` ("local": layer 1; "global": layer 2 over the frozen policy in ``local_dir``) into
+    ``out``; returns the metrics also written to ``out/metrics.json``."""
     from modsnake_warp.train.ppo import PPOTrainer
 
-    preset = resolve_preset("local", overrides, seed, num_envs, iterations)
-    spec = SnakeSpec.from_dict({**preset["spec"], "n": 1})
+    preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
+    spec = stage_spec(stage, preset)
     reach = ReachConfig.from_dict(preset["reach"])
+    config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
+    local = None
+    if stage == "global":
+        if local_dir is None:
+            raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
+        local = load_policy_dir(local_dir, device)
+        if local.stage != "local":
+            raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
+        config["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    tag = f"[{stage}]"
     ckpt = os.path.join(out, "model.pt")
     if resume and not os.path.isfile(ckpt):
         raise ConfigError(f"--resume: no checkpoint at {ckpt}, allowed: a directory of an earlier 'modsnake train'")
@@ -64,18 +93,24 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
-    env = LocalReachEnv(spec, reach, preset["num_envs"], device, seed=preset["seed"])
-    eval_env = LocalReachEnv(spec, reach, preset["eval_episodes"], device, seed=HELD_OUT_SEED)
+    env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local)
+    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local)
     trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb"), device=device)
     if resume:
         trainer.load(ckpt)
-        say(f"[local] resumed {ckpt} at iteration {trainer.state.iteration}, {_fmt_steps(trainer.state.env_steps)} steps")
-    config = {"stage": "local", "preset": preset, "reach": reach.to_dict(), "device": device}
+        say(f"{tag} resumed {ckpt} at iteration {trainer.state.iteration}, {_fmt_steps(trainer.state.env_steps)} steps")
+    if local is not None:  # the global policy directory carries its frozen local policy: it is self-contained
+        os.makedirs(os.path.join(out, "local"), exist_ok=True)
+        for name in ("policy.pt", "spec.json", "config.json", "metrics.json"):
+            src = os.path.join(local_dir, name)
+            if os.path.isfile(src) and os.path.abspath(src) != os.path.abspath(os.path.join(out, "local", name)):
+                shutil.copyfile(src, os.path.join(out, "local", name))
+        config["local_steps"] = _local_steps(local_dir)
     write_json(os.path.join(out, "spec.json"), spec.to_dict())
     write_json(os.path.join(out, "config.json"), config)
-    say(f"[local] k={spec.k} fold, {preset['num_envs']} worlds on {device} ({env.sim.solver_name}), "
-        f"{preset['iterations']} iterations x {trainer.steps_per_iteration} steps; held-out: "
-        f"{preset['eval_episodes']} goals; writing {out}")
+    what = f"k={spec.k} fold" if stage == "local" else f"{spec.n}x{spec.k} snake over the frozen local policy"
+    say(f"{tag} {what}, {preset['num_envs']} worlds on {device} ({env.sim.solver_name}), {preset['iterations']} "
+        f"iterations x {trainer.steps_per_iteration} steps; held-out: {preset['eval_episodes']} goals; writing {out}")
 
     start_it = trainer.state.iteration
     end_it = start_it + preset["iterations"]
@@ -89,6 +124,8 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
         tr.state.history.append(entry)
         return res
 
+    last_train = [None]
+
     def on_iteration(tr, info):
         it = info["iteration"]
         held = ""
@@ -96,12 +133,14 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
             held = f"  held-out {100 * evaluate(tr)['success_rate']:5.1f}%"
         if it % preset["runner"]["save_interval"] == 0:
             tr.save(ckpt)
+        if info["train_success"] is not None:
+            last_train[0] = info["train_success"]
         done = it - start_it
         rate = info["env_steps"] / max(info["wall_s"], 1e-9)
         eta = (info["wall_s"] - wall0) / done * (end_it - it)
-        train = "  n/a " if info["train_success"] is None else f"{100 * info['train_success']:5.1f}%"
+        train = "  n/a " if last_train[0] is None else f"{100 * last_train[0]:5.1f}%"
         if held or done == 1 or it % 10 == 0:
-            say(f"[local] it {it:4d}/{end_it}  steps {_fmt_steps(info['env_steps']):>6}  train-success {train}"
+            say(f"{tag} it {it:4d}/{end_it}  steps {_fmt_steps(info['env_steps']):>6}  train-success {train}"
                 f"{held}  reward {info['mean_reward']:+.3f}  {rate / 1e3:.1f}k steps/s  ETA {_fmt_time(eta)}")
 
     wall0 = trainer.state.wall_s
@@ -109,7 +148,7 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
         trainer.learn(preset["iterations"], on_iteration)
     except KeyboardInterrupt:
         trainer.save(ckpt)
-        say(f"[local] interrupted at iteration {trainer.state.iteration}; checkpoint saved to {ckpt} (--resume)")
+        say(f"{tag} interrupted at iteration {trainer.state.iteration}; checkpoint saved to {ckpt} (--resume)")
         sys.exit(130)
     trainer.save(ckpt)
     trainer.runner.export_policy_to_jit(out, "policy.pt")
@@ -117,7 +156,7 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
     st = trainer.state
     s90, t90 = steps_to(st.history, 0.9)
     metrics = {
-        "stage": "local",
+        "stage": stage,
         "success_rate": final["success_rate"],
         "mean_final_distance_m": final["mean_final_distance_m"],
         "median_final_distance_m": final["median_final_distance_m"],
@@ -132,8 +171,31 @@ def train_local(out: str, *, device: str = "cpu", overrides: dict | None = None,
         "device": device,
         "seed": preset["seed"],
     }
+    if stage == "global":
+        metrics["local_env_steps"] = config["local_steps"]
     write_json(os.path.join(out, "metrics.json"), metrics)
-    say(f"[local] done: held-out success {100 * final['success_rate']:.1f}% "
+    say(f"{tag} done: held-out success {100 * final['success_rate']:.1f}% "
         f"(median final distance {1e3 * final['median_final_distance_m']:.1f} mm) after "
         f"{_fmt_steps(st.env_steps)} steps, {_fmt_time(st.wall_s)} training; policy in {out}/policy.pt")
     return metrics
+
+
+def _local_steps(local_dir: str):
+    """Env steps the local policy took to train (they count in the reuse method's budget), if recorded."""
+    import json
+
+    try:
+        with open(os.path.join(local_dir, "metrics.json")) as f:
+            return json.load(f).get("env_steps")
+    except (OSError, ValueError):
+        return None
+
+
+def train_local(out: str, **kwargs) -> dict:
+    """Train layer 1 (one grounded fold) into ``out`` (see :func:`train_stage`)."""
+    return train_stage("local", out, **kwargs)
+
+
+def train_global(out: str, local_dir: str, **kwargs) -> dict:
+    """Train layer 2 over the frozen local policy in ``local_dir`` into ``out`` (see :func:`train_stage`)."""
+    return train_stage("global", out, local_dir=local_dir, **kwargs)

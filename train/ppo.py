@@ -38,7 +38,8 @@ class PPOTrainer:
             raise ConfigError(f"preset.runner: rsl-rl rejected the configuration: {type(e).__name__}: {e}") from None
         self.alg = self.runner.alg
         self.state = TrainState()
-        self.steps_per_iteration = env.num_envs * cfg["num_steps_per_env"]
+        # Counted in simulator control steps, so envs that act every few control steps compare fairly.
+        self.steps_per_iteration = env.num_envs * cfg["num_steps_per_env"] * getattr(env, "control_steps_per_step", 1)
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path: str) -> None:

@@ -6,7 +6,8 @@ import copy
 
 from modsnake_warp.validate import ConfigError, int_at_least
 
-STAGES = ("local",)
+STAGES = ("local", "global")
+FREE = ("spec", "reach", "reuse")  # sections validated by their dataclasses, not by the preset's keys
 
 
 def load_preset(stage: str) -> dict:
@@ -15,19 +16,21 @@ def load_preset(stage: str) -> dict:
         raise ConfigError(f"preset: got {stage!r}, allowed: {STAGES}")
     if stage == "local":
         from .local import PRESET
+    elif stage == "global":
+        from .global_reuse import PRESET
     return copy.deepcopy(PRESET)
 
 
 def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
     """Recursively apply ``overrides`` to ``preset``; a key the preset lacks raises ConfigError (except in the
-    free-form "spec" / "reach" sections, which their dataclasses validate)."""
+    free-form sections of FREE, which their dataclasses validate)."""
     out = copy.deepcopy(preset)
     for key, value in overrides.items():
         if key not in out:
             raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
-        if isinstance(out[key], dict) and isinstance(value, dict) and key not in ("spec", "reach"):
+        if isinstance(out[key], dict) and isinstance(value, dict) and key not in FREE:
             out[key] = merge(out[key], value, f"{where}.{key}")
-        elif key in ("spec", "reach"):
+        elif key in FREE:
             out[key] = {**out[key], **value}
         else:
             out[key] = value

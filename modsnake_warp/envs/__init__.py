@@ -1,6 +1,7 @@
 """rsl-rl vectorized environments over the simulated snake."""
 
-from .config import ReachConfig
+from .config import ReachConfig, ReuseConfig
 from .local_reach import LocalReachEnv
+from .reuse import ReuseEnv, SnakeReachBase
 
-__all__ = ["LocalReachEnv", "ReachConfig"]
+__all__ = ["LocalReachEnv", "ReachConfig", "ReuseConfig", "ReuseEnv", "SnakeReachBase"]

@@ -57,3 +57,47 @@ class ReachConfig:
     def from_dict(cls, d: dict) -> "ReachConfig":
         """Build from :meth:`to_dict` output; unknown keys raise ConfigError."""
         return v.from_dict(cls, d, "ReachConfig")
+
+
+THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_residual")
+
+
+@dataclass(kw_only=True)
+class ReuseConfig:
+    """What the global policy's theta holds per fold and how it drives the frozen local policy."""
+
+    theta: str = "subgoal_gain"  # per fold: sub-goal, + gain on the local action, + residual on it
+    anchor: str = "goal"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold, within reach
+    subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
+    gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
+    residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
+    decimation: int = 5  # control steps per global action [-]
+    w_local: float = 0.1  # weight of the folds' summed local reach terms (the paper's eq. 8) [-]
+
+    def __post_init__(self):
+        v.one_of("ReuseConfig.theta", self.theta, THETA_MODES)
+        v.one_of("ReuseConfig.anchor", self.anchor, ("goal", "none"))
+        v.positive("ReuseConfig.subgoal_scale", self.subgoal_scale)
+        v.positive("ReuseConfig.gain_scale", self.gain_scale)
+        v.positive("ReuseConfig.residual_scale", self.residual_scale)
+        v.int_at_least("ReuseConfig.decimation", self.decimation, 1)
+        v.non_negative("ReuseConfig.w_local", self.w_local)
+
+    @property
+    def has_gain(self) -> bool:
+        return "gain" in self.theta
+
+    @property
+    def has_residual(self) -> bool:
+        return "residual" in self.theta
+
+    def theta_per_fold(self, k: int) -> int:
+        """Numbers of theta per fold: 3 (sub-goal) + 1 (gain) + k (residual), as enabled."""
+        return 3 + int(self.has_gain) + k * int(self.has_residual)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ReuseConfig":
+        return v.from_dict(cls, d, "ReuseConfig")

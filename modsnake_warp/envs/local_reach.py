@@ -7,7 +7,6 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from ..kernels.fold_frames import launch_fold_points_to_world
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.resets import launch_reset_reach_episodes
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
@@ -47,6 +46,7 @@ class LocalReachEnv(VecEnv):
         self._action = wp.zeros(W * k, dtype=float, device=wd)
         self._prev_action = wp.zeros(W * k, dtype=float, device=wd)
         self._goal = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
+        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
         self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
         self._tip = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
         self._dist = wp.zeros((W, 1), dtype=float, device=wd)
@@ -126,9 +126,11 @@ class LocalReachEnv(VecEnv):
         self.done_flags.copy_(mask)
         launch_reset_reach_episodes(
             done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
-            goal_range=self._goal_range, init_range=self._init_range, episode=self._episode,
+            goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
+            episode=self._episode,
             joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
-            joint_target=s.control.joint_target_q, goal_in_base=self._goal, action=self._action,
+            joint_target=s.control.joint_target_q, goal_in_base=self._goal, goal_world=self._goal_world,
+            action=self._action,
             prev_action=self._prev_action, device=s.device,
         )
         s.refresh(mask)
@@ -138,8 +140,4 @@ class LocalReachEnv(VecEnv):
 
     def goal_world(self) -> torch.Tensor:
         """Goals in world coordinates [num_envs, 3] (for display and export)."""
-        out = wp.zeros((self.num_envs, 1), dtype=wp.vec3, device=self.sim.device)
-        launch_fold_points_to_world(
-            fold_base=self.sim._fold_base, points_in_fold=self._goal, points_world=out, device=self.sim.device
-        )
-        return wp.to_torch(out).view(self.num_envs, 3)
+        return wp.to_torch(self._goal_world).view(self.num_envs, 3)

@@ -1,0 +1,115 @@
+"""Global theta -> per-fold sub-goals and modulation of the frozen local policy (layer 2).
+
+Per fold, theta holds ``P = 3 + has_gain + has_residual * k`` numbers in [-1, 1]:
+``[sub-goal offset (3), gain (1, optional), residual (k, optional)]``.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def decode_theta(
+    raw_theta: wp.array[float],
+    fold_base: wp.array2d[wp.transform],
+    goal_world: wp.array[wp.vec3],
+    P: int,
+    k: int,
+    has_gain: int,
+    has_residual: int,
+    anchor_goal: int,
+    reach: float,
+    subgoal_scale: float,
+    gain_scale: float,
+    residual_scale: float,
+    theta: wp.array[float],
+    subgoal: wp.array2d[wp.vec3],
+    gain: wp.array2d[float],
+    residual: wp.array[float],
+):
+    """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
+    anchor + subgoal_scale * theta[0:3] (anchor: the world goal seen from fold i, pulled inside the fold's
+    reach, or the origin); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
+    env, fold = wp.tid()
+    n = fold_base.shape[1]
+    row = env * n + fold
+    t0 = row * P
+    for p in range(P):
+        theta[t0 + p] = wp.clamp(raw_theta[t0 + p], -1.0, 1.0)
+    anchor = wp.vec3(0.0)
+    if anchor_goal != 0:
+        anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
+        r = wp.length(anchor)
+        if r > reach:
+            anchor = anchor * (reach / r)
+    subgoal[env, fold] = anchor + subgoal_scale * wp.vec3(theta[t0], theta[t0 + 1], theta[t0 + 2])
+    g = float(1.0)
+    if has_gain != 0:
+        g = 1.0 + gain_scale * theta[t0 + 3]
+    gain[env, fold] = g
+    r0 = t0 + 3 + has_gain
+    for j in range(k):
+        res = float(0.0)
+        if has_residual != 0:
+            res = residual_scale * theta[r0 + j]
+        residual[row * k + j] = res
+
+
+@wp.kernel
+def modulate_local_actions(
+    local_action: wp.array[float],
+    gain: wp.array2d[float],
+    residual: wp.array[float],
+    k: int,
+    action: wp.array[float],
+):
+    """local_action [W*n*k] from the frozen policy -> action [W*n*k] = gain[w, fold] * local + residual."""
+    tid = wp.tid()
+    row = tid // k
+    n = gain.shape[1]
+    action[tid] = gain[row // n, row % n] * local_action[tid] + residual[tid]
+
+
+def launch_decode_theta(
+    *,
+    raw_theta: wp.array,
+    fold_base: wp.array2d,
+    goal_world: wp.array,
+    k: int,
+    has_gain: bool,
+    has_residual: bool,
+    anchor_goal: bool,
+    reach: float,
+    subgoal_scale: float,
+    gain_scale: float,
+    residual_scale: float,
+    theta: wp.array,
+    subgoal: wp.array2d,
+    gain: wp.array2d,
+    residual: wp.array,
+    device=None,
+) -> None:
+    """Decode the global policy's theta for every (world, fold)."""
+    P = 3 + int(has_gain) + int(has_residual) * k
+    wp.launch(
+        decode_theta,
+        dim=fold_base.shape,
+        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), int(anchor_goal), reach,
+                subgoal_scale, gain_scale, residual_scale],
+        outputs=[theta, subgoal, gain, residual],
+        device=device or theta.device,
+    )
+
+
+def launch_modulate_local_actions(
+    *, local_action: wp.array, gain: wp.array2d, residual: wp.array, k: int, action: wp.array, device=None
+) -> None:
+    """Apply each fold's gain and residual to the frozen local policy's actions (flat W*n*k)."""
+    wp.launch(
+        modulate_local_actions,
+        dim=local_action.shape[0],
+        inputs=[local_action, gain, residual, k],
+        outputs=[action],
+        device=device or action.device,
+    )

@@ -1,0 +1,176 @@
+"""The `modsnake` command line: pipeline, train, eval."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from .validate import ConfigError
+
+QUICK = {"num_envs": 64, "iterations": 4, "eval_every": 0, "eval_episodes": 64}
+
+
+def _parse_sets(items) -> dict:
+    """``["reach.init_q_scale=0.5", ...]`` -> nested dict; values parsed as JSON where they parse."""
+    out: dict = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set: got {item!r}, allowed: KEY=VALUE, e.g. reach.init_q_scale=0.5")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _positive_int(flag):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: an integer >= 1") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{flag}: got {value}, allowed: an integer >= 1")
+        return value
+
+    return parse
+
+
+def _setup_runtime(device: str) -> str:
+    import torch
+    import warp as wp
+
+    from .device import resolve_device
+
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise
+    torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
+    return resolve_device(device)
+
+
+def cmd_train(args) -> int:
+    from .training import train_stage
+
+    device = _setup_runtime(args.device)
+    if args.stage == "local" and args.local is not None:
+        raise ConfigError("--local: only for 'train global' (the frozen layer-1 policy it reuses)")
+    out = args.out or os.path.join("runs", args.stage)
+    train_stage(args.stage, out, device=device, overrides=_parse_sets(args.set), seed=args.seed,
+                num_envs=args.num_envs, iterations=args.iterations, resume=args.resume, local_dir=args.local)
+    return 0
+
+
+def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str, spec_overrides=None) -> dict:
+    """Evaluate the deterministic policy in ``path`` on ``episodes`` held-out goals (see `modsnake eval`)."""
+    from .evaluate import HELD_OUT_SEED, run_episodes
+    from .policy_io import load_policy_dir
+    from .training import make_env
+
+    pol = load_policy_dir(path, device)
+    spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
+    pol.check_fold_matches(spec)
+    local = load_policy_dir(os.path.join(path, "local"), device) if pol.stage == "global" else None
+    if pol.stage == "global" and spec.n != pol.spec.n:
+        raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the global policy was trained for "
+                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a global policy per n)")
+    env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local)
+    res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
+    res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)
+    return res
+
+
+def cmd_eval(args) -> int:
+    device = _setup_runtime(args.device)
+    sets = _parse_sets(args.set)
+    unknown = sorted(set(sets) - {"spec"})
+    if unknown:
+        raise ConfigError(f"--set: unknown section(s) {unknown} for eval, allowed: ['spec']")
+    res = evaluate_policy_dir(args.policy, args.episodes, args.seed, device, sets.get("spec"))
+    per_episode = res.pop("final_distance_m")
+    if args.per_episode:
+        res["final_distance_m"] = per_episode
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"{res['policy']}: success {100 * res['success_rate']:.1f}% on {res['episodes']} held-out goals "
+              f"(seed {res['seed']}), mean final distance {1e3 * res['mean_final_distance_m']:.1f} mm")
+    return 0
+
+
+def cmd_pipeline(args) -> int:
+    from .training import train_global, train_local
+
+    device = _setup_runtime(args.device)
+    out = args.out
+    overrides = dict(QUICK) if args.quick else {}
+    local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
+    print(f"[pipeline] layer 1: the local fold policy -> {local_dir}", flush=True)
+    lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed)
+    print(f"[pipeline] layer 2: the global theta policy over the frozen local one -> {global_dir}", flush=True)
+    train_global(global_dir, local_dir, device=device, overrides=overrides, seed=args.seed)
+    episodes = 64 if args.quick else 1000
+    res = evaluate_policy_dir(global_dir, episodes, None, device)
+    print(f"[pipeline] local fold policy: {100 * lm['success_rate']:.1f}% held-out success", flush=True)
+    print(f"[pipeline] final held-out success rate (whole {res['episodes']}-goal stack, last tip within "
+          f"{100 * res['success_threshold_m']:.0f} cm): {100 * res['success_rate']:.1f}%", flush=True)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    pipe = sub.add_parser("pipeline", help="train layer 1 (and later layer 2), evaluate, report the success rate")
+    pipe.add_argument("--quick", action="store_true", help="a small version for smoke tests (seconds, not minutes)")
+    pipe.add_argument("--out", default="runs/pipeline", help="output directory (default runs/pipeline)")
+    pipe.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
+    pipe.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+    pipe.set_defaults(func=cmd_pipeline)
+
+    tr = sub.add_parser("train", help="train one stage from its preset")
+    tr.add_argument("stage", choices=["local", "global"],
+                    help="local = one grounded fold (layer 1); global = theta policy over a frozen local one (layer 2)")
+    tr.add_argument("--local", default=None, metavar="DIR", help="global only: the layer-1 policy directory to reuse")
+    tr.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
+    tr.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+    tr.add_argument("--num-envs", type=_positive_int("--num-envs"), default=None, help="parallel worlds")
+    tr.add_argument("--iterations", type=_positive_int("--iterations"), default=None, help="PPO iterations")
+    tr.add_argument("--out", default=None, help="output directory (default runs/STAGE)")
+    tr.add_argument("--resume", action="store_true", help="continue from OUT/model.pt for --iterations more")
+    tr.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a preset key, e.g. reach.init_q_scale=0.5 or runner.algorithm.entropy_coef=0.01")
+    tr.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals")
+    ev.add_argument("--policy", required=True, help="a directory written by 'modsnake train'")
+    ev.add_argument("--episodes", type=_positive_int("--episodes"), default=1000, help="held-out goals (default 1000)")
+    ev.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed)")
+    ev.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--per-episode", action="store_true", help="include every final distance in the JSON")
+    ev.add_argument("--set", action="append", metavar="spec.FIELD=VALUE",
+                    help="evaluate on a changed snake, e.g. spec.link_length=0.12 (refused if the folds differ)")
+    ev.set_defaults(func=cmd_eval)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the `modsnake` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError) as e:
+        print(f"modsnake: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,252 @@
+"""ReuseEnv: layer 2, a global theta policy over the frozen local fold policy reused on every fold."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from ..kernels.observations import (
+    fold_obs_dim,
+    global_obs_dim,
+    launch_compute_fold_observations,
+    launch_compute_global_observations,
+)
+from ..kernels.resets import launch_reset_reach_episodes
+from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
+from ..kernels.targets import launch_apply_fold_actions
+from ..kernels.theta import launch_decode_theta, launch_modulate_local_actions
+from ..sim import Sim
+from ..spec import SnakeSpec
+from ..validate import ConfigError
+from .config import ReachConfig, ReuseConfig
+from .local_reach import AXIS_CODE
+
+
+class SnakeReachBase(VecEnv):
+    """Shared part of the n-fold reach envs: the sim, goals at reachable tips, resets, the global observation
+    and the global reward (last tip to goal). Subclasses define the action and call :meth:`_control_step`."""
+
+    def __init__(self, spec: SnakeSpec, task: ReachConfig, num_envs: int, device: str, seed: int,
+                 theta_per_fold: int):
+        self.spec, self.cfg, self.seed = spec, task, int(seed)
+        self.sim = Sim(spec, num_envs, device)
+        self.num_envs = num_envs
+        self.device = self.sim.joint_q.device
+        W, n, k, D = num_envs, spec.n, spec.k, spec.dof
+        wd = self.sim.device
+        self._P = theta_per_fold
+        self.obs_dim = global_obs_dim(n, k, theta_per_fold)
+        self._axes = wp.array([AXIS_CODE[spec.axis_of(j % k)] for j in range(D)], dtype=wp.int32, device=wd)
+        self._theta = wp.zeros(W * n * theta_per_fold, dtype=float, device=wd)
+        self._prev_theta = wp.zeros_like(self._theta)
+        self._action = wp.zeros(W * D, dtype=float, device=wd)
+        self._prev_action = wp.zeros_like(self._action)
+        self._goal_mount = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
+        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
+        self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
+        self._dist = wp.zeros((W, 1), dtype=float, device=wd)
+        self._prev_dist = wp.zeros((W, 1), dtype=float, device=wd)
+        self._reward = wp.zeros((W, 1), dtype=float, device=wd)
+        self._terms = wp.zeros((W, 1, len(REWARD_TERMS)), dtype=float, device=wd)
+        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._done = wp.zeros(W, dtype=wp.int32, device=wd)
+        self.obs = wp.to_torch(self._obs)
+        self.theta = wp.to_torch(self._theta).view(W, n * theta_per_fold)
+        self.dist = wp.to_torch(self._dist).view(W)
+        self.prev_dist = wp.to_torch(self._prev_dist).view(W)
+        self.reward = wp.to_torch(self._reward).view(W)
+        self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
+        self.done_flags = wp.to_torch(self._done)
+        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
+        lo, hi = spec.target_low, spec.target_high
+        self._goal_range = (task.goal_q_scale * lo, task.goal_q_scale * hi)
+        self._init_range = (task.init_q_scale * lo, task.init_q_scale * hi)
+
+    # ------------------------------------------------------------------ VecEnv API
+    def get_observations(self) -> TensorDict:
+        """Current global observations ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
+        return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
+
+    def restart(self) -> TensorDict:
+        """Every world back to episode 0 of its goal stream (the same goals as after construction)."""
+        wp.to_torch(self._episode).zero_()
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self.get_observations()
+
+    def goal_world(self) -> torch.Tensor:
+        """Global goals in world coordinates [num_envs, 3]."""
+        return wp.to_torch(self._goal_world).view(self.num_envs, 3)
+
+    def _finish_step(self, reward: torch.Tensor, log: dict):
+        self.episode_length_buf += 1
+        done = self.episode_length_buf >= self.max_episode_length
+        log["/distance"] = self.dist.mean()
+        if bool(done.any()):
+            log["/success_rate"] = (self.dist[done] < self.cfg.success_threshold).float().mean()
+            log["/final_distance"] = self.dist[done].mean()
+            self.last_final_dist = self.dist[done].clone()
+            self._reset(done)
+        return self.get_observations(), reward, done.clone(), {"time_outs": done.clone(), "log": log}
+
+    # ------------------------------------------------------------------ internals
+    def _observe_global(self) -> None:
+        s = self.sim
+        launch_compute_global_observations(
+            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
+            goal_world=self._goal_world, theta=self._theta, qd_scale=self.cfg.qd_scale,
+            err_scale=self.cfg.err_scale, obs=self._obs, dist=self._dist, device=s.device,
+        )
+
+    def _global_reward(self) -> None:
+        c = self.cfg
+        launch_compute_reach_rewards(
+            dist=self._dist, action=self._theta, k=self.spec.n * self._P, w_distance=c.w_distance,
+            w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
+            w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_theta,
+            reward=self._reward, terms=self._terms, device=self.sim.device,
+        )
+
+    def _reset(self, mask: torch.Tensor) -> None:
+        s = self.sim
+        self.done_flags.copy_(mask)
+        launch_reset_reach_episodes(
+            done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
+            goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
+            episode=self._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
+            joint_target=s.control.joint_target_q, goal_in_base=self._goal_mount, goal_world=self._goal_world,
+            action=self._action, prev_action=self._prev_action, device=s.device,
+        )
+        self.theta[mask] = 0.0
+        wp.to_torch(self._prev_theta).view(self.num_envs, -1)[mask] = 0.0
+        s.refresh(mask)
+        self._on_reset(mask)
+        self._observe_global()
+        self.prev_dist[mask] = self.dist[mask]
+        self.episode_length_buf[mask] = 0
+
+    def _on_reset(self, mask: torch.Tensor) -> None:
+        """Hook for subclasses: per-world state to clear on reset."""
+
+
+class ReuseEnv(SnakeReachBase):
+    """The n-fold snake driven by one frozen local policy on every fold, steered by a global theta policy.
+
+    Action [num_envs, n * P] = theta in [-1, 1] per fold (see :mod:`modsnake_warp.kernels.theta`): a sub-goal
+    in the fold's current base frame, optionally a gain and a residual on the local action. Each global step
+    runs ``reuse.decimation`` control steps; in each, every fold's observation is built in its own base frame
+    and the frozen local policy runs once on all ``num_envs * n`` rows. Reward per global step: the mean over
+    its control steps of the global terms (last tip to goal) plus ``w_local`` times the folds' summed local
+    terms (each fold's tip to its sub-goal).
+    """
+
+    def __init__(self, spec: SnakeSpec, local, task: ReachConfig | None = None, reuse: ReuseConfig | None = None,
+                 num_envs: int = 512, device: str = "cpu", seed: int = 0):
+        task = task or ReachConfig()
+        self.reuse = reuse or ReuseConfig()
+        local.check_fold_matches(spec)
+        self.local_cfg = local.reach
+        self.local_policy = local.policy
+        steps = task.episode_steps(spec.control_hz)
+        if steps % self.reuse.decimation:
+            raise ConfigError(
+                f"ReuseConfig.decimation: {self.reuse.decimation} does not divide the episode's {steps} control "
+                f"steps, allowed: a divisor of {steps}"
+            )
+        super().__init__(spec, task, num_envs, device, seed, self.reuse.theta_per_fold(spec.k))
+        self.num_actions = spec.n * self._P
+        self.max_episode_length = steps // self.reuse.decimation
+        self.control_steps_per_step = self.reuse.decimation
+        W, n, k = num_envs, spec.n, spec.k
+        wd = self.sim.device
+        self._raw_theta = wp.zeros_like(self._theta)
+        self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
+        self._gain = wp.ones((W, n), dtype=float, device=wd)
+        self._residual = wp.zeros(W * n * k, dtype=float, device=wd)
+        self._local_obs = wp.zeros((W * n, fold_obs_dim(k)), dtype=float, device=wd)
+        self._local_action = wp.zeros(W * n * k, dtype=float, device=wd)
+        self._raw_action = wp.zeros(W * n * k, dtype=float, device=wd)
+        self._tip_in_base = wp.zeros((W, n), dtype=wp.vec3, device=wd)
+        self._sub_dist = wp.zeros((W, n), dtype=float, device=wd)
+        self._prev_sub_dist = wp.zeros((W, n), dtype=float, device=wd)
+        self._local_reward = wp.zeros((W, n), dtype=float, device=wd)
+        self._local_terms = wp.zeros((W, n, len(REWARD_TERMS)), dtype=float, device=wd)
+        self.raw_theta = wp.to_torch(self._raw_theta).view(W, -1)
+        self.local_obs = wp.to_torch(self._local_obs)
+        self.local_action = wp.to_torch(self._local_action).view(W * n, k)
+        self.subgoal = wp.to_torch(self._subgoal).view(W, n, 3)
+        self.sub_dist = wp.to_torch(self._sub_dist)
+        self.local_reward = wp.to_torch(self._local_reward)
+        self.local_terms = wp.to_torch(self._local_terms)
+        self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
+
+    def step(self, actions: torch.Tensor):
+        """Apply theta ``actions`` [num_envs, n*P]; run ``decimation`` control steps of the frozen local policy."""
+        s, lc, r = self.sim, self.local_cfg, self.reuse
+        self.raw_theta.copy_(actions.view(self.num_envs, -1))
+        launch_decode_theta(
+            raw_theta=self._raw_theta, fold_base=s._fold_base, goal_world=self._goal_world, k=self.spec.k,
+            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor == "goal",
+            reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale, gain_scale=r.gain_scale,
+            residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal, gain=self._gain,
+            residual=self._residual, device=s.device,
+        )
+        total = torch.zeros(self.num_envs, device=self.device)
+        global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
+        local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
+        for _ in range(r.decimation):
+            self._observe_local()
+            with torch.inference_mode():
+                self.local_action.copy_(self.local_policy(self.local_obs))
+            launch_modulate_local_actions(
+                local_action=self._local_action, gain=self._gain, residual=self._residual, k=self.spec.k,
+                action=self._raw_action, device=s.device,
+            )
+            launch_apply_fold_actions(
+                raw_action=self._raw_action, clip=lc.action_clip, scale=lc.action_scale, low=self.spec.target_low,
+                high=self.spec.target_high, delta=lc.action_mode == "delta", action=self._action,
+                command=s._command, device=s.device,
+            )
+            s.step()
+            self._observe_local()
+            launch_compute_reach_rewards(
+                dist=self._sub_dist, action=self._action, k=self.spec.k, w_distance=lc.w_distance,
+                w_proximity=lc.w_proximity, proximity_scale=lc.proximity_scale, w_progress=lc.w_progress,
+                w_action_rate=lc.w_action_rate, prev_dist=self._prev_sub_dist, prev_action=self._prev_action,
+                reward=self._local_reward, terms=self._local_terms, device=s.device,
+            )
+            self._observe_global()
+            self._global_reward()
+            total += self.reward + r.w_local * self.local_reward.sum(1)
+            global_terms += self.terms.mean(0)
+            local_terms += self.local_terms.sum(1).mean(0)
+        wp.copy(self._prev_theta, self._theta)
+        log = {f"/reward/{t}": global_terms[i] / r.decimation for i, t in enumerate(REWARD_TERMS)}
+        log.update({f"/reward/local_{t}": r.w_local * local_terms[i] / r.decimation for i, t in enumerate(REWARD_TERMS)})
+        log["/subgoal_distance"] = self.sub_dist.mean()
+        return self._finish_step(total / r.decimation, log)
+
+    def _observe_local(self) -> None:
+        s, lc = self.sim, self.local_cfg
+        launch_compute_fold_observations(
+            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
+            goal_in_base=self._subgoal, action=self._action, k=self.spec.k, qd_scale=lc.qd_scale,
+            err_scale=lc.err_scale, obs=self._local_obs, tip_in_base=self._tip_in_base, dist=self._sub_dist,
+            device=s.device,
+        )
+
+    def _on_reset(self, mask: torch.Tensor) -> None:
+        if not hasattr(self, "_subgoal"):
+            return  # first reset inside the base constructor runs before the reuse buffers exist
+        # Sub-goals of a fresh episode: the anchors of a zero theta.
+        r = self.reuse
+        launch_decode_theta(
+            raw_theta=self._theta, fold_base=self.sim._fold_base, goal_world=self._goal_world, k=self.spec.k,
+            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor == "goal",
+            reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
+            gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
+            gain=self._gain, residual=self._residual, device=self.sim.device,
+        )
+        self._observe_local()
+        wp.to_torch(self._prev_sub_dist)[mask] = self.sub_dist[mask]

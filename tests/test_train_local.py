@@ -1,0 +1,125 @@
+"""Layer-1 training: a short run measurably improves, and `modsnake train/eval` write and check their files."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from modsnake_warp import SnakeSpec
+from modsnake_warp.cli import main
+from modsnake_warp.envs import LocalReachEnv
+from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
+from modsnake_warp.train.ppo import PPOTrainer
+from modsnake_warp.train.presets import load_preset
+
+TINY = ["--num-envs", "16", "--iterations", "2", "--set", "eval_episodes=16", "--set", "eval_every=1"]
+
+
+def test_short_training_improves_on_the_same_held_out_goals():
+    torch.manual_seed(0)
+    preset = load_preset("local")
+    env = LocalReachEnv(SnakeSpec(), num_envs=256, seed=0)
+    held_out = LocalReachEnv(SnakeSpec(), num_envs=200, seed=HELD_OUT_SEED)
+    trainer = PPOTrainer(env, preset["runner"])
+    act = lambda obs: trainer.policy()(obs)  # noqa: E731
+    before = run_episodes(held_out, act)
+    trainer.learn(40)
+    after = run_episodes(held_out, act)
+    print("before", before["mean_final_distance_m"], before["success_rate"],
+          "after", after["mean_final_distance_m"], after["success_rate"])
+    assert after["mean_final_distance_m"] < 0.6 * before["mean_final_distance_m"]
+    assert after["success_rate"] > before["success_rate"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("local"))
+    assert main(["train", "local", "--out", out, *TINY]) == 0
+    return out
+
+
+def test_train_writes_outputs(trained):
+    for name in ("model.pt", "policy.pt", "spec.json", "config.json", "metrics.json"):
+        assert os.path.isfile(os.path.join(trained, name)), name
+    m = json.load(open(os.path.join(trained, "metrics.json")))
+    assert m["env_steps"] == 2 * 16 * 24 and m["iterations"] == 2 and 0.0 <= m["success_rate"] <= 1.0
+    assert len(m["history"]) == 2 and m["train_wall_s"] > 0
+    assert SnakeSpec.from_dict(json.load(open(os.path.join(trained, "spec.json")))).n == 1
+    assert any(f.startswith("events") for f in os.listdir(os.path.join(trained, "tb")))
+
+
+def test_torchscript_policy_loads_with_torch_alone_and_matches_actor(trained):
+    code = (
+        "import sys, torch; m = torch.jit.load(sys.argv[1]); x = torch.linspace(-1, 1, 60).view(2, 30);"
+        "print(m(x).tolist()); assert not any(k.startswith(('modsnake_warp', 'rsl_rl', 'warp')) for k in sys.modules)"
+    )
+    run = subprocess.run([sys.executable, "-c", code, os.path.join(trained, "policy.pt")], capture_output=True,
+                         text=True, cwd="/")
+    assert run.returncode == 0, run.stderr[-1500:]
+    from_script = torch.tensor(json.loads(run.stdout))
+    env = LocalReachEnv(SnakeSpec(), num_envs=2)
+    trainer = PPOTrainer(env, load_preset("local")["runner"])
+    trainer.load(os.path.join(trained, "model.pt"))
+    from tensordict import TensorDict
+
+    x = torch.linspace(-1, 1, 60).view(2, 30)
+    want = trainer.policy()(TensorDict({"policy": x}, batch_size=[2]))
+    assert torch.allclose(from_script, want, atol=1e-5)
+
+
+def test_resume_continues_counts(trained, tmp_path):
+    out = str(tmp_path / "r")
+    assert main(["train", "local", "--out", out, *TINY]) == 0
+    assert main(["train", "local", "--out", out, "--resume", *TINY]) == 0
+    m = json.load(open(os.path.join(out, "metrics.json")))
+    assert m["iterations"] == 4 and m["env_steps"] == 4 * 16 * 24 and len(m["history"]) == 4
+
+
+def test_eval_json(trained, capsys):
+    assert main(["eval", "--policy", trained, "--episodes", "10", "--seed", "5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["episodes"] == 10 and 0 <= res["success_rate"] <= 1 and res["mean_final_distance_m"] > 0
+    assert res["seed"] == 5 and "final_distance_m" not in res
+
+
+def error_of(argv, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0 and "Traceback" not in err, err
+    return err
+
+
+def test_bad_inputs_give_one_line_errors(trained, tmp_path, capsys):
+    assert "SnakeSpec.link_length is 0.12 here" in error_of(
+        ["eval", "--policy", trained, "--set", "spec.link_length=0.12"], capsys)
+    assert "SnakeSpec.k is 5 here" in error_of(["eval", "--policy", trained, "--set", "spec.k=5"], capsys)
+    assert "is not a directory" in error_of(["eval", "--policy", str(tmp_path / "none")], capsys)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for f in ("spec.json", "config.json"):
+        (broken / f).write_text(open(os.path.join(trained, f)).read())
+    assert "policy.pt missing" in error_of(["eval", "--policy", str(broken)], capsys)
+    (broken / "policy.pt").write_bytes(b"not a model")
+    assert "is not a TorchScript policy" in error_of(["eval", "--policy", str(broken)], capsys)
+    (broken / "config.json").write_text("{oops")
+    assert "is not valid JSON" in error_of(["eval", "--policy", str(broken)], capsys)
+    assert "no checkpoint at" in error_of(["train", "local", "--out", str(tmp_path / "x"), "--resume"], capsys)
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "model.pt").write_bytes(b"garbage")
+    assert "could not be loaded" in error_of(["train", "local", "--out", str(corrupt), "--resume", *TINY], capsys)
+    assert "unknown key 'nope'" in error_of(["train", "local", "--set", "nope=1", "--out", str(tmp_path / "y")], capsys)
+    assert "ReachConfig.episode_s" in error_of(
+        ["train", "local", "--set", "reach.episode_s=-1", "--out", str(tmp_path / "z")], capsys)
+    assert "preset.eval_episodes" in error_of(
+        ["train", "local", "--set", "eval_episodes=0", "--out", str(tmp_path / "w")], capsys)
+    assert "device: got 'cuda:9'" in error_of(["eval", "--policy", trained, "--device", "cuda:9"], capsys)
+
+
+def test_cli_rejects_non_positive_counts(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["train", "local", "--iterations", "0"])
+    assert e.value.code == 2 and "--iterations: got 0, allowed: an integer >= 1" in capsys.readouterr().err
