@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import newton
 import warp as wp
@@ -63,10 +64,62 @@ def snake_builder(spec: SnakeSpec) -> newton.ModelBuilder:
     return b
 
 
-def build_model(spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu") -> newton.Model:
-    """Finalize ``num_worlds`` independent copies of the snake (one world each, all at the origin) on ``device``."""
-    if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
-        raise ValueError(f"num_worlds: got {num_worlds!r}, allowed: an integer >= 1")
+def build_model(spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu", asset: str | None = None) -> newton.Model:
+    """Finalize ``num_worlds`` independent copies of the snake (one world each, all at the origin) on ``device``.
+
+    The snake comes from :func:`snake_builder`, or from the USD file ``asset`` when given
+    (see :func:`build_model_from_usd`).
+    """
+    if asset is not None:
+        return build_model_from_usd(spec, asset, num_worlds, device)
+    _check_num_worlds(num_worlds)
     scene = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY if spec.gravity else 0.0))
     scene.replicate(snake_builder(spec), copy_count=num_worlds)
+    return scene.finalize(device=device)
+
+
+def _check_num_worlds(num_worlds) -> None:
+    if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
+        raise ValueError(f"num_worlds: got {num_worlds!r}, allowed: an integer >= 1")
+
+
+def usd_snake_builder(spec: SnakeSpec, path: str) -> newton.ModelBuilder:
+    """A ModelBuilder holding one snake loaded from the USD asset at ``path`` (``modsnake export-asset``).
+
+    The asset's links keep their capsules but lose shape collision, as in :func:`snake_builder`: nothing in
+    the task touches, and the procedural and the loaded model are then the same. Raises ConfigError when the
+    file is missing or its snake (recorded in the asset, or counted) does not have ``spec``'s folds and joints.
+    """
+    from .validate import ConfigError
+
+    if not os.path.isfile(path):
+        raise ConfigError(f"asset: {path} does not exist, allowed: a USD file written by 'modsnake export-asset'")
+    from .usd.asset import read_asset_spec
+
+    recorded = read_asset_spec(path)
+    if recorded is not None:
+        for name in ("n", "k", "link_length", "link_radius", "link_density", "axis_pattern", "limit_lower",
+                     "limit_upper", "target_ke", "target_kd", "limit_ke", "limit_kd", "armature", "base_pose"):
+            if getattr(recorded, name) != getattr(spec, name):
+                raise ConfigError(
+                    f"asset {path}: SnakeSpec.{name} is {getattr(spec, name)!r} here but {getattr(recorded, name)!r} "
+                    "in the asset; allowed: an asset written for this spec (modsnake export-asset)"
+                )
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY if spec.gravity else 0.0))
+    b.add_usd(path, enable_self_collisions=False)
+    if b.body_count != spec.dof or b.joint_count != spec.dof:
+        raise ConfigError(
+            f"asset {path}: {b.body_count} bodies and {b.joint_count} joints, allowed: {spec.dof} of each "
+            f"(n={spec.n} folds x k={spec.k} joints)"
+        )
+    no_collision = ~(int(newton.ShapeFlags.COLLIDE_SHAPES) | int(newton.ShapeFlags.COLLIDE_PARTICLES))
+    b.shape_flags = [int(f) & no_collision for f in b.shape_flags]
+    return b
+
+
+def build_model_from_usd(spec: SnakeSpec, path: str, num_worlds: int = 1, device: str = "cpu") -> newton.Model:
+    """Like :func:`build_model`, with the snake loaded from the USD asset at ``path`` (``ModelBuilder.add_usd``)."""
+    _check_num_worlds(num_worlds)
+    scene = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY if spec.gravity else 0.0))
+    scene.replicate(usd_snake_builder(spec, path), copy_count=num_worlds)
     return scene.finalize(device=device)
