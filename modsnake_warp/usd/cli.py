@@ -1,0 +1,297 @@
+"""``modsnake export-asset`` and ``modsnake export-usd``: the USD asset, and rollouts of a policy as USD.
+
+:func:`record_rollout` steps an environment and records arrays; :mod:`.rollout` turns them into a stage.
+Which environment a policy runs in comes from its stage through :data:`ROLLOUT_ENVS`, a dict from stage name
+to env factory: a new stage (layer 2, the flat baseline) plugs in by adding an entry.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..validate import ConfigError
+
+#: Defaults of ``modsnake export-usd`` (also used by ``modsnake pipeline``).
+DEFAULT_ENVS = 4
+DEFAULT_SECONDS = 4.0
+
+
+def make_local_env(spec, pol, num_envs: int, device: str, seed: int):
+    """Layer 1: ``num_envs`` grounded folds reaching goals (:class:`~modsnake_warp.envs.LocalReachEnv`).
+
+    ``pol`` is the loaded policy directory (its reach config is used) or None for random actions.
+    """
+    from ..envs import LocalReachEnv, ReachConfig
+
+    return LocalReachEnv(spec, pol.reach if pol is not None else ReachConfig(), num_envs, device, seed=seed)
+
+
+def make_global_env(spec, pol, num_envs: int, device: str, seed: int):
+    """Layer 2: the n-fold snake, the frozen local policy (``DIR/local``) on every fold, steered by theta
+    (:class:`~modsnake_warp.envs.ReuseEnv`), built as ``modsnake eval`` builds it."""
+    from ..policy_io import load_policy_dir
+    from ..training import make_env
+
+    if pol is None:
+        raise ConfigError("--stage: 'global' needs --policy (a global policy directory holds its frozen local "
+                          "policy); allowed with --random: ['local']")
+    if spec.n != pol.spec.n:
+        raise ConfigError(f"--folds: got {spec.n} but {pol.path} is a global policy trained for n={pol.spec.n}; "
+                          f"allowed: {pol.spec.n}")
+    local = load_policy_dir(os.path.join(pol.path, "local"), device)
+    return make_env("global", spec, pol.config, num_envs, device, seed, local)
+
+
+#: Stage name -> ``factory(spec, policy_dir_or_None, num_envs, device, seed) -> env``. The env must offer
+#: ``get_observations()`` (a TensorDict with group "policy"), ``step(actions)``, ``num_envs``, ``num_actions``,
+#: ``spec`` (the simulated snake), ``sim`` (a :class:`~modsnake_warp.sim.Sim` it steps through ``sim.step``)
+#: and ``goal_world()`` [E, 3].
+ROLLOUT_ENVS: dict[str, Callable] = {"local": make_local_env, "global": make_global_env}
+
+
+@dataclass
+class Recording:
+    """A recorded rollout: what :func:`modsnake_warp.usd.rollout.write_rollout` takes."""
+
+    link_poses: np.ndarray  # [T, E, D, 7] link frames in each env's world (T = steps + 1; t = 0 before step 1)
+    goals: np.ndarray  # [T, E, 3] goals in each env's world [m]
+    spec: object  # the simulated SnakeSpec (one fold for the local stage)
+    control_hz: float  # [Hz]
+    stage: str  # which env produced it ("local", ...)
+    seed: int  # goal stream seed
+
+
+def _setup_runtime(device: str) -> str:
+    import torch
+    import warp as wp
+
+    from ..device import resolve_device
+
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
+    torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
+    return resolve_device(device)
+
+
+def rollout_steps(seconds, control_hz: float) -> int:
+    """Control steps in ``seconds`` at ``control_hz``; ConfigError naming --seconds unless at least one."""
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds <= 0:
+        raise ConfigError(f"--seconds: got {seconds!r}, allowed: a number > 0 (at least one control step, "
+                          f"{1.0 / control_hz:g} s)")
+    steps = round(seconds * control_hz)
+    if steps < 1:
+        raise ConfigError(f"--seconds: got {seconds!r}, allowed: >= {1.0 / control_hz:g} s (one control step "
+                          f"at {control_hz:g} Hz)")
+    return steps
+
+
+def _check_int(flag: str, value, low: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"{flag}: got {value!r}, allowed: an integer >= {low}")
+
+
+def _check_envs(envs) -> None:
+    _check_int("--envs", envs)
+
+
+def _size_changes(folds, joints) -> dict:
+    """SnakeSpec changes from --folds / --joints (None = keep)."""
+    for flag, value in (("--folds", folds), ("--joints", joints)):
+        if value is not None:
+            _check_int(flag, value)
+    return {name: v for name, v in (("n", folds), ("k", joints)) if v is not None}
+
+
+def record_rollout(env, act: Callable, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``env`` with ``act(obs) -> actions`` for ``steps`` control steps; record link poses and goals.
+
+    Returns ``(link_poses [steps+1, E, D, 7], goals [steps+1, E, 3])``: index 0 the state before the first
+    control step, index t the state right after control step t. Frames are taken inside ``env.sim.step``, so
+    an env that runs several control steps per action (layer 2's decimation) is recorded at the control rate,
+    and the last frame of an episode shows its final pose and goal (the env's reset comes after it).
+    """
+    import torch
+
+    poses, goals = [], []
+    sim = env.sim
+
+    def grab():
+        poses.append(sim.body_q.detach().clone().cpu().numpy())
+        goals.append(env.goal_world().detach().clone().cpu().numpy())
+
+    def recording_step(command=None):
+        type(sim).step(sim, command)
+        grab()
+
+    sim.step = recording_step  # an instance attribute shadows Sim.step for this rollout only
+    try:
+        with torch.inference_mode():
+            obs = env.get_observations()
+            grab()
+            while len(poses) <= steps:
+                obs, _, _, _ = env.step(act(obs))
+    finally:
+        del sim.step
+    return np.stack(poses[: steps + 1]).astype(np.float64), np.stack(goals[: steps + 1]).astype(np.float64)
+
+
+def _policy_act(pol, env):
+    """The deterministic action function of a loaded policy; ConfigError if it does not fit ``env``."""
+    import torch
+
+    def act(obs):
+        return pol.policy(obs["policy"])
+
+    obs = env.get_observations()
+    want = (env.num_envs, env.num_actions)
+    try:
+        with torch.inference_mode():
+            out = act(obs)
+    except Exception as e:  # noqa: BLE001  (TorchScript raises RuntimeError on a shape mismatch)
+        msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        raise ConfigError(
+            f"--policy: {pol.path}/policy.pt does not take this env's observations [{env.num_envs}, "
+            f"{obs['policy'].shape[-1]}] ({msg[:120]}); allowed: a policy trained for this spec"
+        ) from None
+    if tuple(out.shape) != want:
+        raise ConfigError(
+            f"--policy: {pol.path}/policy.pt returns actions of shape {tuple(out.shape)}, allowed: {want} "
+            f"(the env's action size)"
+        )
+    return act
+
+
+def _random_act(env, seed: int):
+    import torch
+
+    gen = torch.Generator(device=env.device).manual_seed(int(seed))
+    clip = env.cfg.action_clip if hasattr(env, "cfg") else 1.0
+
+    def act(obs):
+        return (torch.rand(env.num_envs, env.num_actions, generator=gen, device=env.device) * 2.0 - 1.0) * clip
+
+    return act
+
+
+def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str = "cpu", seed: int | None = None,
+                *, stage: str | None = None, folds: int | None = None, joints: int | None = None) -> Recording:
+    """Roll out the policy in ``policy_dir`` (or random actions when None) and record it.
+
+    ``envs`` environments for ``seconds`` (``seconds * control_hz`` control steps), goals from ``seed``
+    (default: the held-out seed of ``modsnake eval``). With a policy the snake is the policy's own spec,
+    with ``folds`` / ``joints`` replacing n / k when given (refused if the folds then differ from training);
+    for random actions it is the default spec with those replacements, in ``stage`` (default "local").
+    """
+    from ..evaluate import HELD_OUT_SEED
+    from ..spec import SnakeSpec
+
+    _check_envs(envs)
+    seed = HELD_OUT_SEED if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"--seed: got {seed!r}, allowed: an integer >= 0")
+    changes = _size_changes(folds, joints)
+    pol = None
+    if policy_dir is not None:
+        from ..policy_io import load_policy_dir
+
+        pol = load_policy_dir(policy_dir, device)
+        if stage is not None and stage != pol.stage:
+            raise ConfigError(f"--stage: got {stage!r} but {policy_dir} is a {pol.stage!r} policy; allowed: "
+                              f"{pol.stage!r} (or leave --stage out)")
+        stage = pol.stage
+        spec = pol.spec.replace(**changes)
+        pol.check_fold_matches(spec)
+    else:
+        stage = stage or "local"
+        spec = SnakeSpec(**changes)
+    if stage not in ROLLOUT_ENVS:
+        what = f"{policy_dir} is a {stage!r} policy" if pol is not None else f"--stage: got {stage!r}"
+        raise ConfigError(f"{what}, which has no rollout export yet; allowed stages: {sorted(ROLLOUT_ENVS)}")
+    steps = rollout_steps(seconds, spec.control_hz)
+    env = ROLLOUT_ENVS[stage](spec, pol, envs, device, seed)
+    act = _policy_act(pol, env) if pol is not None else _random_act(env, seed)
+    poses, goals = record_rollout(env, act, steps)
+    return Recording(link_poses=poses, goals=goals, spec=env.spec, control_hz=env.spec.control_hz, stage=stage,
+                     seed=seed)
+
+
+def export_policy_rollout(policy_dir_or_None: str | None, envs: int, seconds: float, out: str, device: str = "cpu",
+                          seed: int | None = None, *, stage: str | None = None, folds: int | None = None,
+                          joints: int | None = None, spacing: float | None = None) -> str:
+    """Roll out a policy directory (or random actions for None) and write the rollout to ``out`` as USD.
+
+    Every argument is checked (ConfigError naming the flag) before anything is simulated, and the file is
+    written to a temp file and renamed, so a failure leaves nothing behind. Returns the absolute path written.
+    See :func:`run_rollout` for the rollout and :func:`modsnake_warp.usd.rollout.build_rollout_stage` for
+    the stage.
+    """
+    from . import check_out_path
+    from .rollout import write_rollout
+
+    check_out_path("--out", out)  # fail before minutes of simulation, not after
+    _check_envs(envs)
+    if spacing is not None and (isinstance(spacing, bool) or not isinstance(spacing, (int, float))
+                                or not math.isfinite(spacing) or spacing < 0):
+        raise ConfigError(f"--spacing: got {spacing!r}, allowed: a number >= 0 [m]")
+    device = _setup_runtime(device)
+    rec = run_rollout(policy_dir_or_None, envs, seconds, device, seed, stage=stage, folds=folds, joints=joints)
+    meta = {"policy": os.path.abspath(policy_dir_or_None) if policy_dir_or_None else None,
+            "actions": "policy (deterministic)" if policy_dir_or_None else "random",
+            "stage": rec.stage, "seed": rec.seed, "seconds": float(seconds), "device": device}
+    return write_rollout(out, rec.link_poses, rec.goals, rec.spec, rec.control_hz, spacing=spacing, metadata=meta)
+
+
+# ---------------------------------------------------------------------------------------------- commands
+def cmd_export_asset(args) -> int:
+    """``modsnake export-asset``: write the UsdPhysics asset of an n x k snake."""
+    from ..spec import SnakeSpec
+    from .asset import write_asset
+
+    spec = SnakeSpec(**_size_changes(args.folds, args.joints))
+    path = write_asset(spec, args.out)
+    print(f"[export-asset] wrote {path}: {spec.n} folds x {spec.k} joints, {spec.dof} capsule links", flush=True)
+    return 0
+
+
+def cmd_export_usd(args) -> int:
+    """``modsnake export-usd``: roll a policy (or random actions) out and write the stage."""
+    path = export_policy_rollout(None if args.random else args.policy, args.envs, args.seconds, args.out,
+                                 args.device, args.seed, stage=args.stage, folds=args.folds, joints=args.joints,
+                                 spacing=args.spacing)
+    what = "random actions" if args.random else f"policy {args.policy}"
+    print(f"[export-usd] wrote {path}: {args.envs} envs x {args.seconds:g} s of {what}", flush=True)
+    return 0
+
+
+def add_usd_commands(subparsers) -> None:
+    """Register ``export-asset`` and ``export-usd`` on the ``modsnake`` parser's subparsers."""
+    ea = subparsers.add_parser("export-asset", help="write the snake as a USD physics asset (UsdPhysics articulation)")
+    ea.add_argument("--folds", type=int, default=2, help="folds n (default 2)")
+    ea.add_argument("--joints", type=int, default=6, help="revolute joints per fold k (default 6)")
+    ea.add_argument("--out", required=True, help="output file: .usda (text), .usdc or .usd (binary)")
+    ea.set_defaults(func=cmd_export_asset)
+
+    ex = subparsers.add_parser("export-usd", help="roll a policy out and write a time-sampled USD stage")
+    src = ex.add_mutually_exclusive_group(required=True)
+    src.add_argument("--policy", help="a directory written by 'modsnake train'")
+    src.add_argument("--random", action="store_true", help="random actions instead of a policy")
+    ex.add_argument("--envs", type=int, default=DEFAULT_ENVS, help=f"environments side by side (default {DEFAULT_ENVS})")
+    ex.add_argument("--seconds", type=float, default=DEFAULT_SECONDS,
+                    help=f"rollout length [s] (default {DEFAULT_SECONDS:g}); one time code per control step")
+    ex.add_argument("--out", required=True, help="output file: .usda (text), .usdc or .usd (binary)")
+    ex.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
+    ex.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed of eval)")
+    ex.add_argument("--stage", default=None, help=f"env to roll out, one of {sorted(ROLLOUT_ENVS)} "
+                    "(default: the policy's stage; local for --random)")
+    ex.add_argument("--folds", type=int, default=None, help="folds n (default: the policy's, 2 for --random)")
+    ex.add_argument("--joints", type=int, default=None, help="joints per fold k (default: the policy's, 6 for --random)")
+    ex.add_argument("--spacing", type=float, default=None, help="distance between envs along x [m] (default: 2 reaches + 0.3)")
+    ex.set_defaults(func=cmd_export_usd)
+
+
+__all__ = ["ROLLOUT_ENVS", "Recording", "add_usd_commands", "export_policy_rollout", "record_rollout", "run_rollout"]
