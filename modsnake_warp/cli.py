@@ -81,7 +81,8 @@ def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str,
     if pol.stage == "global" and spec.n != pol.spec.n:
         raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the global policy was trained for "
                           f"n={pol.spec.n}; allowed: {pol.spec.n} (train a global policy per n)")
-    env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local)
+    env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local,
+                   held_out=True)
     res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
     res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)
     return res
@@ -121,6 +122,11 @@ def cmd_pipeline(args) -> int:
     print(f"[pipeline] local fold policy: {100 * lm['success_rate']:.1f}% held-out success", flush=True)
     print(f"[pipeline] final held-out success rate (whole {res['episodes']}-goal stack, last tip within "
           f"{100 * res['success_threshold_m']:.0f} cm): {100 * res['success_rate']:.1f}%", flush=True)
+    from .usd.cli import export_policy_rollout
+
+    usd_path = export_policy_rollout(global_dir, 2 if args.quick else 4, 2.0 if args.quick else 4.0,
+                                     os.path.join(out, "rollout.usda"), device, None)
+    print(f"[pipeline] USD rollout of the trained policy: {usd_path}", flush=True)
     return 0
 
 
@@ -159,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--set", action="append", metavar="spec.FIELD=VALUE",
                     help="evaluate on a changed snake, e.g. spec.link_length=0.12 (refused if the folds differ)")
     ev.set_defaults(func=cmd_eval)
+
+    from .usd.cli import add_usd_commands
+
+    add_usd_commands(sub)
     return p
 
 

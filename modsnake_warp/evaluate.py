@@ -16,17 +16,28 @@ def run_episodes(env, act) -> dict:
     per-episode ``final_distance_m`` list.
     """
     obs = env.restart()
+    goal_r = env.goal_in_mount().norm(dim=1).double().cpu()
     for _ in range(env.max_episode_length):
         obs, _, dones, _ = env.step(act(obs))
     if not bool(dones.all()):
         raise RuntimeError("evaluation env did not end every episode together; construct it fresh")
     final = env.last_final_dist.double().cpu()
     thr = env.cfg.success_threshold
+    ok = final < thr
+    reach = float(env.spec.dof * env.spec.link_length)
+    edges = [reach * f for f in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0001)]
+    bins = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        inside = (goal_r >= lo) & (goal_r < hi)
+        if bool(inside.any()):
+            bins.append({"goal_distance_m": [round(lo, 3), round(min(hi, reach), 3)], "episodes": int(inside.sum()),
+                         "success_rate": float(ok[inside].double().mean())})
     return {
         "success_rate": float((final < thr).double().mean()),
         "mean_final_distance_m": float(final.mean()),
         "median_final_distance_m": float(final.median()),
         "episodes": int(final.numel()),
         "success_threshold_m": thr,
+        "success_by_goal_distance": bins,
         "final_distance_m": [round(float(x), 6) for x in final],
     }

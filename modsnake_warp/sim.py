@@ -26,11 +26,12 @@ class Sim:
     - ``fold_base``, ``fold_tip`` [W, n, 7]: each fold's base and tip frame in world (fold i+1's base is fold
       i's tip), refreshed after every step and reset.
 
-    One control step (clip the command, ``substeps`` solver steps, fold frames) is captured as one graph where
+    The model is built procedurally, or loaded from the USD physics asset ``asset`` (see
+    :func:`~modsnake_warp.builder.build_model_from_usd`). One control step (clip the command, ``substeps`` solver steps, fold frames) is captured as one graph where
     the spec allows, so :meth:`step` is a single launch.
     """
 
-    def __init__(self, spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu"):
+    def __init__(self, spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu", asset: str | None = None):
         self.spec = spec
         self.device = resolve_device(device)
         self.num_worlds = num_worlds
@@ -44,7 +45,7 @@ class Sim:
         self.sim_dt = spec.control_dt / self.substeps
 
         with wp.ScopedDevice(self.device):
-            self.model = build_model(spec, num_worlds, self.device)
+            self.model = build_model(spec, num_worlds, self.device, asset=asset)
             self.solver = self._make_solver()
             self.state_0 = self.model.state()
             self.state_1 = self.model.state()

@@ -52,9 +52,12 @@ def stage_spec(stage: str, preset: dict) -> SnakeSpec:
     return spec.fold() if stage == "local" else spec
 
 
-def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: str, seed: int, local=None):
-    """The training / evaluation env of ``stage`` from its resolved config (``config["reach"]`` etc.)."""
+def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: str, seed: int, local=None,
+             held_out: bool = False):
+    """The training (or, with ``held_out``, evaluation: no curricula) env of ``stage`` from its resolved config."""
     reach = ReachConfig.from_dict(config["reach"])
+    if held_out:
+        reach = reach.held_out()
     if stage == "local":
         return LocalReachEnv(spec, reach, num_envs, device, seed=seed)
     if stage == "global":
@@ -94,7 +97,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
     env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local)
-    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local)
+    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
     trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb"), device=device)
     if resume:
         trainer.load(ckpt)

@@ -21,6 +21,8 @@ class ReachConfig:
     err_scale: float = 0.03  # tanh((goal - tip) / err_scale) observation: resolution near the goal [m]
     goal_q_scale: float = 1.0  # goals: tip at joint angles ~ U(goal_q_scale * target range) [-]
     init_q_scale: float = 0.0  # start poses: joint angles ~ U(init_q_scale * target range); 0 = straight [-]
+    near_goal_fraction: float = 0.0  # training curriculum: this share of goals redrawn to lie near the mount [-]
+    near_goal_radius: float = 0.35  # "near" for the curriculum [m]
     w_distance: float = 1.0  # reward -w * distance [1/m]
     w_proximity: float = 1.0  # reward w * (1 - tanh(distance / proximity_scale)) [-]
     proximity_scale: float = 0.01  # [m]
@@ -41,9 +43,15 @@ class ReachConfig:
         v.positive("ReachConfig.err_scale", self.err_scale)
         v.in_range("ReachConfig.goal_q_scale", self.goal_q_scale, 0.0, 1.0)
         v.in_range("ReachConfig.init_q_scale", self.init_q_scale, 0.0, 1.0)
+        v.in_range("ReachConfig.near_goal_fraction", self.near_goal_fraction, 0.0, 1.0)
+        v.positive("ReachConfig.near_goal_radius", self.near_goal_radius)
         for name in ("w_distance", "w_proximity", "w_progress", "w_action_rate"):
             v.non_negative(f"ReachConfig.{name}", getattr(self, name))
         v.positive("ReachConfig.proximity_scale", self.proximity_scale)
+
+    def held_out(self) -> "ReachConfig":
+        """The same task without training-only curricula: what held-out evaluation runs."""
+        return dataclasses.replace(self, near_goal_fraction=0.0)
 
     def episode_steps(self, control_hz: float) -> int:
         """Control steps per episode (at least 1)."""

@@ -127,6 +127,7 @@ class LocalReachEnv(VecEnv):
         launch_reset_reach_episodes(
             done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
             goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
+            near=(self.cfg.near_goal_fraction, self.cfg.near_goal_radius),
             episode=self._episode,
             joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
             joint_target=s.control.joint_target_q, goal_in_base=self._goal, goal_world=self._goal_world,
@@ -137,6 +138,10 @@ class LocalReachEnv(VecEnv):
         self._observe()
         self.prev_dist[mask] = self.dist[mask]
         self.episode_length_buf[mask] = 0
+
+    def goal_in_mount(self) -> torch.Tensor:
+        """Goals in the mount (fold base) frame [num_envs, 3]."""
+        return self.goal
 
     def goal_world(self) -> torch.Tensor:
         """Goals in world coordinates [num_envs, 3] (for display and export)."""

@@ -75,6 +75,10 @@ class SnakeReachBase(VecEnv):
         self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         return self.get_observations()
 
+    def goal_in_mount(self) -> torch.Tensor:
+        """Global goals in the mount (fold 0's base) frame [num_envs, 3]."""
+        return wp.to_torch(self._goal_mount).view(self.num_envs, 3)
+
     def goal_world(self) -> torch.Tensor:
         """Global goals in world coordinates [num_envs, 3]."""
         return wp.to_torch(self._goal_world).view(self.num_envs, 3)
@@ -114,6 +118,7 @@ class SnakeReachBase(VecEnv):
         launch_reset_reach_episodes(
             done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
             goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
+            near=(self.cfg.near_goal_fraction, self.cfg.near_goal_radius),
             episode=self._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
             joint_target=s.control.joint_target_q, goal_in_base=self._goal_mount, goal_world=self._goal_world,
             action=self._action, prev_action=self._prev_action, device=s.device,
