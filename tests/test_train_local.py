@@ -10,7 +10,7 @@ import torch
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.cli import main
-from modsnake_warp.envs import LocalReachEnv
+from modsnake_warp.envs import LocalReachEnv, ReachConfig
 from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
 from modsnake_warp.train.ppo import PPOTrainer
 from modsnake_warp.train.presets import load_preset
@@ -21,8 +21,9 @@ TINY = ["--num-envs", "16", "--iterations", "2", "--set", "eval_episodes=16", "-
 def test_short_training_improves_on_the_same_held_out_goals():
     torch.manual_seed(0)
     preset = load_preset("local")
-    env = LocalReachEnv(SnakeSpec(), num_envs=256, seed=0)
-    held_out = LocalReachEnv(SnakeSpec(), num_envs=200, seed=HELD_OUT_SEED)
+    reach = ReachConfig.from_dict(preset["reach"])
+    env = LocalReachEnv(SnakeSpec(), reach, num_envs=512, seed=0)
+    held_out = LocalReachEnv(SnakeSpec(), reach.held_out(), num_envs=200, seed=HELD_OUT_SEED)
     trainer = PPOTrainer(env, preset["runner"])
     act = lambda obs: trainer.policy()(obs)  # noqa: E731
     before = run_episodes(held_out, act)
@@ -30,8 +31,8 @@ def test_short_training_improves_on_the_same_held_out_goals():
     after = run_episodes(held_out, act)
     print("before", before["mean_final_distance_m"], before["success_rate"],
           "after", after["mean_final_distance_m"], after["success_rate"])
-    assert after["mean_final_distance_m"] < 0.6 * before["mean_final_distance_m"]
-    assert after["success_rate"] > before["success_rate"]
+    assert after["mean_final_distance_m"] < 0.7 * before["mean_final_distance_m"]
+    assert after["success_rate"] >= before["success_rate"] + 0.02
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,15 @@
 """Preset of layer 1: the local goal-conditioned reach policy of one grounded fold (data, not code)."""
 
 PRESET = {
-    "num_envs": 512,  # parallel worlds
+    "num_envs": 1024,  # parallel worlds
     "iterations": 300,  # PPO iterations (num_envs * num_steps_per_env env steps each)
     "seed": 0,
     "eval_every": 25,  # held-out evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # held-out goals per evaluation
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
-    "reach": {},  # ReachConfig overrides
+    # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
+    # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.
+    "reach": {"init_q_scale": 0.5, "near_goal_fraction": 0.3},
     "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
         "num_steps_per_env": 24,
         "save_interval": 50,
@@ -25,7 +27,7 @@ PRESET = {
             "learning_rate": 1.0e-3,
             "schedule": "adaptive",
             "desired_kl": 0.01,
-            "entropy_coef": 0.005,
+            "entropy_coef": 0.01,
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
             "gamma": 0.99,
