@@ -29,8 +29,8 @@ def decode_theta(
     residual: wp.array[float],
 ):
     """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
-    anchor + subgoal_scale * theta[0:3] (anchor: 1/(n-i) of the way to the world goal seen from fold i,
-    pulled inside the fold's reach, or the origin); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
+    anchor + subgoal_scale * theta[0:3] (anchor_goal 0: the origin; 1: the world goal seen from fold i;
+    2: 1/(n-i) of the way to it; pulled inside the fold's reach); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
     n = fold_base.shape[1]
     row = env * n + fold
@@ -39,10 +39,11 @@ def decode_theta(
         theta[t0 + p] = wp.clamp(raw_theta[t0 + p], -1.0, 1.0)
     anchor = wp.vec3(0.0)
     if anchor_goal != 0:
-        # Share the way to the goal among the folds still ahead (this one included): a fold asked to reach
-        # its full length leaves the next one a goal near its own base, the local policy's hardest case.
         anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
-        anchor = anchor / float(n - fold)
+        if anchor_goal == 2:
+            # "split": share the way among the folds still ahead (this one included): a fold sent its full
+            # length leaves the next one a goal near its own base, the local policy's hardest case.
+            anchor = anchor / float(n - fold)
         r = wp.length(anchor)
         if r > reach:
             anchor = anchor * (reach / r)
@@ -82,7 +83,7 @@ def launch_decode_theta(
     k: int,
     has_gain: bool,
     has_residual: bool,
-    anchor_goal: bool,
+    anchor_goal: int,
     reach: float,
     subgoal_scale: float,
     gain_scale: float,
@@ -98,7 +99,7 @@ def launch_decode_theta(
     wp.launch(
         decode_theta,
         dim=fold_base.shape,
-        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), int(anchor_goal), reach,
+        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), anchor_goal, reach,
                 subgoal_scale, gain_scale, residual_scale],
         outputs=[theta, subgoal, gain, residual],
         device=device or theta.device,

@@ -35,6 +35,7 @@ def snake_builder(spec: SnakeSpec) -> newton.ModelBuilder:
     along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), 0.5 * math.pi)  # capsule's z onto link's x
     joints = []
     parent = -1
+    gains = spec.joint_gains()
     for j in range(spec.dof):
         link = b.add_link(label=f"fold{j // spec.k}_link{j % spec.k}")
         b.add_shape_capsule(
@@ -50,11 +51,11 @@ def snake_builder(spec: SnakeSpec) -> newton.ModelBuilder:
                 axis=wp.vec3(*_AXIS_VEC[spec.axis_of(j % spec.k)]),
                 limit_lower=spec.limit_lower,
                 limit_upper=spec.limit_upper,
-                target_ke=spec.target_ke,
-                target_kd=spec.target_kd,
+                target_ke=gains[j][0],
+                target_kd=gains[j][1],
                 limit_ke=spec.limit_ke,
                 limit_kd=spec.limit_kd,
-                armature=spec.armature,
+                armature=gains[j][2],
                 actuator_mode=newton.JointTargetMode.POSITION,
                 label=f"fold{j // spec.k}_joint{j % spec.k}",
             )
@@ -99,7 +100,7 @@ def usd_snake_builder(spec: SnakeSpec, path: str) -> newton.ModelBuilder:
     recorded = read_asset_spec(path)
     if recorded is not None:
         for name in ("n", "k", "link_length", "link_radius", "link_density", "axis_pattern", "limit_lower",
-                     "limit_upper", "target_ke", "target_kd", "limit_ke", "limit_kd", "armature", "base_pose"):
+                     "limit_upper", "target_ke", "target_kd", "gain_profile", "limit_ke", "limit_kd", "armature", "base_pose"):
             if getattr(recorded, name) != getattr(spec, name):
                 raise ConfigError(
                     f"asset {path}: SnakeSpec.{name} is {getattr(spec, name)!r} here but {getattr(recorded, name)!r} "

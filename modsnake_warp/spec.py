@@ -16,6 +16,7 @@ from . import validate as v
 from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco")
+GAIN_PROFILES = ("uniform", "inertia")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4}
 
@@ -45,6 +46,7 @@ class SnakeSpec:
     target_margin: float = 0.05  # targets are clipped this far inside the limits (drives chatter past them) [rad]
     max_target_rate: float = 10.0  # drive targets slew at most this fast; big jumps whip the chain to NaN [rad/s]
     target_ke: float = 200.0  # PD position gain [N m / rad]
+    gain_profile: str = "inertia"  # "uniform": every joint gets target_ke/kd; "inertia": see joint_gains()
     target_kd: float = 8.0  # PD velocity gain (4 leaves the base joint ringing past 2 s) [N m s / rad]
     limit_ke: float = 1000.0  # joint-limit spring; Newton's 1e4 is unstable at dt 2 ms on the tip link [N m / rad]
     limit_kd: float = 10.0  # joint-limit damper [N m s / rad]
@@ -92,6 +94,8 @@ class SnakeSpec:
         v.positive("SnakeSpec.max_target_rate", self.max_target_rate)
         v.positive("SnakeSpec.target_ke", self.target_ke)
         v.non_negative("SnakeSpec.target_kd", self.target_kd)
+        if self.gain_profile not in GAIN_PROFILES:
+            raise SpecError(f"SnakeSpec.gain_profile: got {self.gain_profile!r}, allowed: {GAIN_PROFILES}")
         v.positive("SnakeSpec.limit_ke", self.limit_ke)
         v.non_negative("SnakeSpec.limit_kd", self.limit_kd)
         v.non_negative("SnakeSpec.armature", self.armature)
@@ -150,11 +154,44 @@ class SnakeSpec:
         """Highest joint target the drives receive [rad]."""
         return self.limit_upper - self.target_margin
 
+    def _link_masses(self) -> tuple[float, float]:
+        r, L = self.link_radius, self.link_length
+        return self.link_density * math.pi * r * r * L, self.link_density * 4.0 / 3.0 * math.pi * r**3
+
+    def carried_inertia(self, joint: int) -> float:
+        """Inertia [kg m^2] of the links that joint ``joint`` (0..dof-1) moves, about a bending axis through
+        it, with the chain straight (parallel-axis terms; armature not included)."""
+        r, L = self.link_radius, self.link_length
+        m_cyl, m_sph = self._link_masses()
+        m = m_cyl + m_sph
+        own = m_cyl * (L * L / 12.0 + r * r / 4.0) + m_sph * 0.4 * r * r  # one link about its centre
+        return sum(own + m * ((link - joint) * L + 0.5 * L) ** 2 for link in range(joint, self.dof))
+
+    def joint_scales(self) -> list[float]:
+        """Per-joint factor on target_ke, target_kd and armature: 1 everywhere for "uniform"; for "inertia" the
+        joint's carried inertia over the last joint's (roll joints: 1)."""
+        if self.gain_profile == "uniform":
+            return [1.0] * self.dof
+        tip = self.carried_inertia(self.dof - 1)
+        return [1.0 if self.axis_of(j % self.k) == "x" else self.carried_inertia(j) / tip for j in range(self.dof)]
+
+    def joint_gains(self) -> list[tuple[float, float, float]]:
+        """(ke, kd, armature) of every joint of the snake.
+
+        "uniform": ``(target_ke, target_kd, armature)`` everywhere. "inertia": all three scaled by
+        :meth:`joint_scales`, so every joint is a scaled copy of the last one: the same bandwidth and damping
+        whether it moves one link or the rest of the snake (bigger drives, with bigger rotors, near the base).
+        A fold policy trained standalone then finds the same joint response on every fold of the snake
+        (measured: with uniform gains the loaded first fold of a 2x6 snake stalled ~0.1 m from its sub-goals).
+        Scaling the armature with the gains keeps Featherstone's explicit drive as stable on every joint as on
+        the last (kd*dt/armature unchanged); scaling the gains alone went NaN at the base.
+        """
+        return [(self.target_ke * f, self.target_kd * f, self.armature * f) for f in self.joint_scales()]
+
     def tip_inertia(self) -> float:
         """Smallest inertia a joint drive sees: the last link about its own joint, plus armature [kg m^2]."""
         r, L = self.link_radius, self.link_length
-        m_cyl = self.link_density * math.pi * r * r * L
-        m_sph = self.link_density * 4.0 / 3.0 * math.pi * r**3
+        m_cyl, m_sph = self._link_masses()
         # Roll (x) sees only the radius; a bending axis sees the length (cylinder + end caps about the joint).
         roll = 0.5 * m_cyl * r * r + 0.4 * m_sph * r * r
         bend = m_cyl * (L * L / 3.0 + r * r / 4.0) + m_sph * (0.4 * r * r + 0.5 * L * L)

@@ -36,7 +36,7 @@ def world_frames(env, w):
 @pytest.mark.parametrize("theta", ["subgoal", "subgoal_gain_residual"])
 def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta):
     local = load_policy_dir(tiny_local_dir)
-    cfg = ReuseConfig(theta=theta, decimation=1)
+    cfg = ReuseConfig(theta=theta, decimation=1, anchor="split")
     env = ReuseEnv(SnakeSpec(n=3), local, reuse=cfg, num_envs=4, seed=2)
     P = cfg.theta_per_fold(6)
     assert env.num_actions == 3 * P
@@ -52,7 +52,7 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta):
     r = cfg
     launch_decode_theta(
         raw_theta=env._raw_theta, fold_base=env.sim._fold_base, goal_world=env._goal_world, k=6,
-        has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=True, reach=0.95 * 0.6,
+        has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code, reach=0.95 * 0.6,
         subgoal_scale=r.subgoal_scale, gain_scale=r.gain_scale, residual_scale=r.residual_scale,
         theta=env._theta, subgoal=env._subgoal, gain=env._gain, residual=env._residual,
     )
@@ -61,7 +61,7 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta):
     for w in range(4):
         bases, tips, _ = world_frames(env, w)
         for i in range(3):
-            anchor = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3]
+            anchor = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3] / (3 - i)  # "split" over 3 folds
             if np.linalg.norm(anchor) > 0.57:
                 anchor *= 0.57 / np.linalg.norm(anchor)
             want = anchor + r.subgoal_scale * th[w, i, :3]

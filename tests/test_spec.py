@@ -35,6 +35,7 @@ def test_defaults():
         ({"target_ke": 0.0}, "target_ke", "> 0"),
         ({"target_kd": -1.0}, "target_kd", ">= 0"),
         ({"armature": -0.01}, "armature", ">= 0"),
+        ({"gain_profile": "linear"}, "gain_profile", "'inertia'"),
         ({"base_pose": (0, 0, 0)}, "base_pose", "7 finite floats"),
         ({"base_pose": (0, 0, 0, 0, 0, 0, 2)}, "base_pose", "quaternion norm"),
         ({"gravity": "yes"}, "gravity", "True or False"),
@@ -66,3 +67,24 @@ def test_round_trip_and_unknown_key():
 def test_fold_spec_keeps_geometry():
     s = SnakeSpec(n=4, k=5, link_length=0.07).fold()
     assert (s.n, s.k, s.link_length) == (1, 5, 0.07)
+
+
+def test_inertia_gain_profile_scales_with_carried_inertia():
+    from reference import link_mass
+
+    s = SnakeSpec()
+    m, L, r = link_mass(s), s.link_length, s.link_radius
+    # Independent: every link beyond the joint as a point mass at its centre plus a rod of length L (the
+    # capsule's own inertia differs from a rod's by terms of order r^2, below 2 % here).
+    def carried(j):
+        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof))
+
+    scales = s.joint_scales()
+    assert scales[-1] == 1.0
+    for j in (0, 5, 6, 10):
+        assert abs(scales[j] - carried(j) / carried(s.dof - 1)) < 0.03 * scales[j]
+    ke, kd, arm = s.joint_gains()[0]
+    assert (ke, kd, arm) == (200.0 * scales[0], 8.0 * scales[0], 0.01 * scales[0])
+    # A fold's joints scale as the snake's last fold: what makes the standalone policy see the same joints.
+    assert s.fold().joint_scales() == scales[6:]
+    assert SnakeSpec(gain_profile="uniform").joint_gains() == [(200.0, 8.0, 0.01)] * 12

@@ -103,14 +103,13 @@ def test_checked_in_asset_is_what_export_asset_writes(tmp_path):
     assert check_compliance(DEFAULT_ASSET) == []
 
 
-def test_sim_steps_the_same_from_either_source(monkeypatch):
+def test_sim_steps_the_same_from_either_source():
     """A few control steps of Featherstone on the loaded asset track the procedural model."""
-    from modsnake_warp import builder, sim
+    from modsnake_warp import sim
 
     spec = SnakeSpec()
     a = sim.Sim(spec, 2, "cpu")
-    monkeypatch.setattr(sim, "build_model", lambda s, w, d: builder.build_model(s, w, d, asset=DEFAULT_ASSET))
-    b = sim.Sim(spec, 2, "cpu")
+    b = sim.Sim(spec, 2, "cpu", asset=DEFAULT_ASSET)
     g = torch.Generator().manual_seed(0)
     q = (torch.rand(2, spec.dof, generator=g) * 2 - 1) * 1.2
     a.reset([0, 1], q)

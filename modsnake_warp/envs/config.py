@@ -67,6 +67,7 @@ class ReachConfig:
         return v.from_dict(cls, d, "ReachConfig")
 
 
+ANCHORS = ("none", "goal", "split")  # index = the kernel's anchor code
 THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_residual")
 
 
@@ -75,7 +76,8 @@ class ReuseConfig:
     """What the global policy's theta holds per fold and how it drives the frozen local policy."""
 
     theta: str = "subgoal_gain"  # per fold: sub-goal, + gain on the local action, + residual on it
-    anchor: str = "goal"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold, within reach
+    anchor: str = "split"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
+    #                      "split": 1/(folds ahead) of the way to it, "none": the fold's base
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
     residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
@@ -84,7 +86,7 @@ class ReuseConfig:
 
     def __post_init__(self):
         v.one_of("ReuseConfig.theta", self.theta, THETA_MODES)
-        v.one_of("ReuseConfig.anchor", self.anchor, ("goal", "none"))
+        v.one_of("ReuseConfig.anchor", self.anchor, ANCHORS)
         v.positive("ReuseConfig.subgoal_scale", self.subgoal_scale)
         v.positive("ReuseConfig.gain_scale", self.gain_scale)
         v.positive("ReuseConfig.residual_scale", self.residual_scale)
@@ -98,6 +100,10 @@ class ReuseConfig:
     @property
     def has_residual(self) -> bool:
         return "residual" in self.theta
+
+    @property
+    def anchor_code(self) -> int:
+        return ANCHORS.index(self.anchor)
 
     def theta_per_fold(self, k: int) -> int:
         """Numbers of theta per fold: 3 (sub-goal) + 1 (gain) + k (residual), as enabled."""

@@ -192,7 +192,7 @@ class ReuseEnv(SnakeReachBase):
         self.raw_theta.copy_(actions.view(self.num_envs, -1))
         launch_decode_theta(
             raw_theta=self._raw_theta, fold_base=s._fold_base, goal_world=self._goal_world, k=self.spec.k,
-            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor == "goal",
+            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale, gain_scale=r.gain_scale,
             residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal, gain=self._gain,
             residual=self._residual, device=s.device,
@@ -248,7 +248,7 @@ class ReuseEnv(SnakeReachBase):
         r = self.reuse
         launch_decode_theta(
             raw_theta=self._theta, fold_base=self.sim._fold_base, goal_world=self._goal_world, k=self.spec.k,
-            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor == "goal",
+            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
             gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
             gain=self._gain, residual=self._residual, device=self.sim.device,

@@ -128,6 +128,7 @@ def build_asset_stage(spec: SnakeSpec, root_name: str = "snake"):
 
     UsdGeom.Scope.Define(stage, f"/{root_name}/joints")
     axis_token = {"x": UsdPhysics.Tokens.x, "y": UsdPhysics.Tokens.y, "z": UsdPhysics.Tokens.z}
+    gains = spec.joint_gains()  # per joint (the inertia profile scales them)
     for j in range(spec.dof):
         joint = UsdPhysics.RevoluteJoint.Define(stage, f"/{root_name}/joints/{joint_name(spec, j)}")
         if j == 0:  # body0 unset = the world: joint 0 is grounded at the mount
@@ -147,13 +148,14 @@ def build_asset_stage(spec: SnakeSpec, root_name: str = "snake"):
         drive = UsdPhysics.DriveAPI.Apply(joint.GetPrim(), UsdPhysics.Tokens.angular)
         drive.CreateTypeAttr(UsdPhysics.Tokens.force)
         drive.CreateTargetPositionAttr(0.0)
-        drive.CreateStiffnessAttr(spec.target_ke / RAD2DEG)  # [N m / deg]
-        drive.CreateDampingAttr(spec.target_kd / RAD2DEG)  # [N m s / deg]
+        ke, kd, armature = gains[j]
+        drive.CreateStiffnessAttr(ke / RAD2DEG)  # [N m / deg]
+        drive.CreateDampingAttr(kd / RAD2DEG)  # [N m s / deg]
         drive.CreateMaxForceAttr(EFFORT_LIMIT)  # [N m]; unauthored reads as unlimited
         jp = joint.GetPrim()
         jp.AddAppliedSchema("NewtonJointAPI")
         # NewtonJointAPI attributes (schema-defined, hence not custom); angular gains per degree.
-        for name, value in (("newton:armature", spec.armature),  # [kg m^2]
+        for name, value in (("newton:armature", armature),  # [kg m^2]
                             ("newton:limitStiffness", spec.limit_ke / RAD2DEG),  # [N m / deg]
                             ("newton:limitDamping", spec.limit_kd / RAD2DEG)):  # [N m s / deg]
             jp.CreateAttribute(name, Sdf.ValueTypeNames.Float, custom=False).Set(value)
