@@ -11,6 +11,8 @@ PRESET = {
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
     "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
         "num_steps_per_env": 16,  # global steps (each = reuse.decimation control steps)
+        # theta = 0 is the anchors' prior (59 % zero-theta success on 2x6, measured): start the policy there.
+        "zero_init_actor_output": True,
         "save_interval": 50,
         "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
         "actor": {
@@ -18,7 +20,7 @@ PRESET = {
             "hidden_dims": [256, 256],
             "activation": "elu",
             "obs_normalization": True,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "scalar"},
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.3, "std_type": "scalar"},
         },
         "critic": {"class_name": "MLPModel", "hidden_dims": [256, 256], "activation": "elu", "obs_normalization": True},
         "algorithm": {

@@ -31,12 +31,19 @@ class PPOTrainer:
     def __init__(self, env, runner_cfg: dict, log_dir: str | None = None, device: str = "cpu"):
         self.env = env
         cfg = {**runner_cfg, "algorithm": dict(runner_cfg["algorithm"])}
+        # Ours, not rsl-rl's: start the actor at a zero mean action (the prior of a residual-style action).
+        zero_init = bool(cfg.pop("zero_init_actor_output", False))
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models; our summary is shorter
                 self.runner = OnPolicyRunner(env, cfg, log_dir=log_dir, device=str(device))
         except (TypeError, ValueError, KeyError, AttributeError, ImportError) as e:
             raise ConfigError(f"preset.runner: rsl-rl rejected the configuration: {type(e).__name__}: {e}") from None
         self.alg = self.runner.alg
+        if zero_init:
+            last = [m for m in self.alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+            with torch.no_grad():
+                last.weight.zero_()
+                last.bias.zero_()
         self.state = TrainState()
         # Counted in simulator control steps, so envs that act every few control steps compare fairly.
         self.steps_per_iteration = env.num_envs * cfg["num_steps_per_env"] * getattr(env, "control_steps_per_step", 1)

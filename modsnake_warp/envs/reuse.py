@@ -190,17 +190,13 @@ class ReuseEnv(SnakeReachBase):
         """Apply theta ``actions`` [num_envs, n*P]; run ``decimation`` control steps of the frozen local policy."""
         s, lc, r = self.sim, self.local_cfg, self.reuse
         self.raw_theta.copy_(actions.view(self.num_envs, -1))
-        launch_decode_theta(
-            raw_theta=self._raw_theta, fold_base=s._fold_base, goal_world=self._goal_world, k=self.spec.k,
-            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
-            reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale, gain_scale=r.gain_scale,
-            residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal, gain=self._gain,
-            residual=self._residual, device=s.device,
-        )
         total = torch.zeros(self.num_envs, device=self.device)
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         for _ in range(r.decimation):
+            # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
+            # each fold's moving base) follow the snake instead of lagging a global step behind.
+            self._decode_theta(self._raw_theta)
             self._observe_local()
             with torch.inference_mode():
                 self.local_action.copy_(self.local_policy(self.local_obs))
@@ -232,6 +228,16 @@ class ReuseEnv(SnakeReachBase):
         log["/subgoal_distance"] = self.sub_dist.mean()
         return self._finish_step(total / r.decimation, log)
 
+    def _decode_theta(self, raw: wp.array) -> None:
+        r = self.reuse
+        launch_decode_theta(
+            raw_theta=raw, fold_base=self.sim._fold_base, goal_world=self._goal_world, k=self.spec.k,
+            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
+            reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
+            gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
+            gain=self._gain, residual=self._residual, device=self.sim.device,
+        )
+
     def _observe_local(self) -> None:
         s, lc = self.sim, self.local_cfg
         launch_compute_fold_observations(
@@ -245,13 +251,6 @@ class ReuseEnv(SnakeReachBase):
         if not hasattr(self, "_subgoal"):
             return  # first reset inside the base constructor runs before the reuse buffers exist
         # Sub-goals of a fresh episode: the anchors of a zero theta.
-        r = self.reuse
-        launch_decode_theta(
-            raw_theta=self._theta, fold_base=self.sim._fold_base, goal_world=self._goal_world, k=self.spec.k,
-            has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
-            reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
-            gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
-            gain=self._gain, residual=self._residual, device=self.sim.device,
-        )
+        self._decode_theta(self._theta)
         self._observe_local()
         wp.to_torch(self._prev_sub_dist)[mask] = self.sub_dist[mask]
