@@ -60,7 +60,7 @@ def cmd_train(args) -> int:
     from .training import train_stage
 
     device = _setup_runtime(args.device)
-    if args.stage == "local" and args.local is not None:
+    if args.stage != "global" and args.local is not None:
         raise ConfigError("--local: only for 'train global' (the frozen layer-1 policy it reuses)")
     out = args.out or os.path.join("runs", args.stage)
     train_stage(args.stage, out, device=device, overrides=_parse_sets(args.set), seed=args.seed,
@@ -78,9 +78,9 @@ def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str,
     spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
     pol.check_fold_matches(spec)
     local = load_policy_dir(os.path.join(path, "local"), device) if pol.stage == "global" else None
-    if pol.stage == "global" and spec.n != pol.spec.n:
-        raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the global policy was trained for "
-                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a global policy per n)")
+    if pol.stage in ("global", "flat") and spec.n != pol.spec.n:
+        raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the policy was trained for "
+                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n)")
     env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local,
                    held_out=True)
     res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
@@ -142,8 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.set_defaults(func=cmd_pipeline)
 
     tr = sub.add_parser("train", help="train one stage from its preset")
-    tr.add_argument("stage", choices=["local", "global"],
-                    help="local = one grounded fold (layer 1); global = theta policy over a frozen local one (layer 2)")
+    tr.add_argument("stage", choices=["local", "global", "flat"],
+                    help="local = one grounded fold (layer 1); global = theta policy over a frozen local one "
+                         "(layer 2); flat = one policy on all joints (baseline)")
     tr.add_argument("--local", default=None, metavar="DIR", help="global only: the layer-1 policy directory to reuse")
     tr.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     tr.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")

@@ -10,7 +10,7 @@ import time
 
 import torch
 
-from .envs import LocalReachEnv, ReachConfig, ReuseConfig, ReuseEnv
+from .envs import FlatEnv, LocalReachEnv, ReachConfig, ReuseConfig, ReuseEnv
 from .evaluate import HELD_OUT_SEED, run_episodes
 from .policy_io import load_policy_dir, write_json
 from .spec import SnakeSpec
@@ -62,7 +62,9 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
         return LocalReachEnv(spec, reach, num_envs, device, seed=seed)
     if stage == "global":
         return ReuseEnv(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
-    raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global')")
+    if stage == "flat":
+        return FlatEnv(spec, reach, num_envs, device, seed=seed)
+    raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global', 'flat')")
 
 
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
@@ -111,7 +113,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         config["local_steps"] = _local_steps(local_dir)
     write_json(os.path.join(out, "spec.json"), spec.to_dict())
     write_json(os.path.join(out, "config.json"), config)
-    what = f"k={spec.k} fold" if stage == "local" else f"{spec.n}x{spec.k} snake over the frozen local policy"
+    what = {"local": f"k={spec.k} fold", "global": f"{spec.n}x{spec.k} snake over the frozen local policy",
+            "flat": f"{spec.n}x{spec.k} snake, one flat policy on all {spec.dof} joints"}[stage]
     say(f"{tag} {what}, {preset['num_envs']} worlds on {device} ({env.sim.solver_name}), {preset['iterations']} "
         f"iterations x {trainer.steps_per_iteration} steps; held-out: {preset['eval_episodes']} goals; writing {out}")
 

@@ -6,7 +6,7 @@ import copy
 
 from modsnake_warp.validate import ConfigError, int_at_least
 
-STAGES = ("local", "global")
+STAGES = ("local", "global", "flat")
 FREE = ("spec", "reach", "reuse")  # sections validated by their dataclasses, not by the preset's keys
 
 
@@ -18,6 +18,8 @@ def load_preset(stage: str) -> dict:
         from .local import PRESET
     elif stage == "global":
         from .global_reuse import PRESET
+    elif stage == "flat":
+        from .flat import PRESET
     return copy.deepcopy(PRESET)
 
 

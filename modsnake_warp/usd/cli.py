@@ -47,11 +47,23 @@ def make_global_env(spec, pol, num_envs: int, device: str, seed: int):
     return make_env("global", spec, pol.config, num_envs, device, seed, local)
 
 
+def make_flat_env(spec, pol, num_envs: int, device: str, seed: int):
+    """The flat baseline: one policy on all n*k joints (:class:`~modsnake_warp.envs.FlatEnv`)."""
+    from ..training import make_env
+
+    if pol is None:
+        raise ConfigError("--stage: 'flat' needs --policy; allowed with --random: ['local']")
+    if spec.n != pol.spec.n:
+        raise ConfigError(f"--folds: got {spec.n} but {pol.path} is a flat policy trained for n={pol.spec.n}; "
+                          f"allowed: {pol.spec.n}")
+    return make_env("flat", spec, pol.config, num_envs, device, seed)
+
+
 #: Stage name -> ``factory(spec, policy_dir_or_None, num_envs, device, seed) -> env``. The env must offer
 #: ``get_observations()`` (a TensorDict with group "policy"), ``step(actions)``, ``num_envs``, ``num_actions``,
 #: ``spec`` (the simulated snake), ``sim`` (a :class:`~modsnake_warp.sim.Sim` it steps through ``sim.step``)
 #: and ``goal_world()`` [E, 3].
-ROLLOUT_ENVS: dict[str, Callable] = {"local": make_local_env, "global": make_global_env}
+ROLLOUT_ENVS: dict[str, Callable] = {"local": make_local_env, "global": make_global_env, "flat": make_flat_env}
 
 
 @dataclass

@@ -1,0 +1,77 @@
+"""FlatEnv (the single-policy baseline) and the global / flat stages through the CLI."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose
+
+from modsnake_warp import SnakeSpec
+from modsnake_warp.cli import main
+from modsnake_warp.envs import FlatEnv, ReuseEnv
+from modsnake_warp.policy_io import load_policy_dir
+
+TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_episodes=8", "--set", "eval_every=1"]
+
+
+def test_flat_env_contract_and_same_goals_as_reuse(tiny_local_dir):
+    flat = FlatEnv(SnakeSpec(), num_envs=6, seed=4)
+    reuse = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir), num_envs=6, seed=4)
+    assert torch.equal(flat.goal_world(), reuse.goal_world()), "same goal stream for both methods"
+    assert flat.num_actions == 12 and flat.max_episode_length == 100
+    before = flat.sim.command.clone()
+    a = torch.randn(6, 12, generator=torch.Generator().manual_seed(0)) * 2
+    obs, rew, done, extras = flat.step(a)
+    want = (before + 0.1 * a.clamp(-1, 1)).clamp(-1.45, 1.45)
+    assert_allclose(flat.sim.command.numpy(), want.numpy(), atol=1e-6)
+    # The previous action sits in the observation's last n*k slots.
+    assert_allclose(obs["policy"][:, -12:].numpy(), a.clamp(-1, 1).numpy(), atol=1e-6)
+    assert obs["policy"].shape == (6, flat.obs_dim) and rew.shape == (6,) and torch.isfinite(rew).all()
+    assert "/reward/distance" in extras["log"]
+
+
+@pytest.fixture(scope="module")
+def global_dir(tiny_local_dir, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("global"))
+    assert main(["train", "global", "--local", tiny_local_dir, "--out", out, *TINY]) == 0
+    return out
+
+
+def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
+    for name in ("model.pt", "policy.pt", "spec.json", "config.json", "metrics.json", "local/policy.pt"):
+        assert os.path.isfile(os.path.join(global_dir, name)), name
+    m = json.load(open(os.path.join(global_dir, "metrics.json")))
+    # Env steps are simulator control steps: worlds x steps per env x decimation per iteration.
+    assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 16 * 5 and m["local_env_steps"] == 2 * 16 * 24
+    capsys.readouterr()
+    assert main(["eval", "--policy", global_dir, "--episodes", "6", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["stage"] == "global" and res["episodes"] == 6
+
+
+def test_global_eval_refuses_other_n(global_dir, capsys):
+    assert main(["eval", "--policy", global_dir, "--set", "spec.n=3"]) == 2
+    assert "SnakeSpec.n is 3 here but the policy was trained for n=2" in capsys.readouterr().err
+
+
+def test_same_local_policy_serves_n_3_and_4(tiny_local_dir, tmp_path):
+    for n in (3, 4):
+        out = str(tmp_path / f"g{n}")
+        assert main(["train", "global", "--local", tiny_local_dir, "--out", out, "--set", f"spec.n={n}", *TINY]) == 0
+        assert json.load(open(os.path.join(out, "spec.json")))["n"] == n
+
+
+def test_flat_stage_trains_and_bad_local_flags(tmp_path, tiny_local_dir, capsys):
+    out = str(tmp_path / "flat")
+    assert main(["train", "flat", "--out", out, *TINY]) == 0
+    m = json.load(open(os.path.join(out, "metrics.json")))
+    assert m["stage"] == "flat" and m["env_steps"] == 2 * 8 * 24
+    capsys.readouterr()
+    assert main(["train", "flat", "--local", tiny_local_dir, "--out", out]) == 2
+    assert "--local: only for 'train global'" in capsys.readouterr().err
+    assert main(["train", "global", "--out", str(tmp_path / "g")]) == 2
+    assert "--local: missing" in capsys.readouterr().err
+    assert main(["train", "global", "--local", out, "--out", str(tmp_path / "g2")]) == 2
+    assert "holds a 'flat' policy" in capsys.readouterr().err
