@@ -20,6 +20,7 @@ def decode_theta(
     has_residual: int,
     anchor_goal: int,
     reach: float,
+    segment: float,
     subgoal_scale: float,
     gain_scale: float,
     residual_scale: float,
@@ -30,7 +31,7 @@ def decode_theta(
 ):
     """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
     anchor + subgoal_scale * theta[0:3] (anchor_goal 0: the origin; 1: the world goal seen from fold i;
-    2: 1/(n-i) of the way to it; pulled inside the fold's reach); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
+    2: 1/(n-i) of the way to it; 3: "elbow", see below; pulled inside the fold's reach); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
     n = fold_base.shape[1]
     row = env * n + fold
@@ -40,10 +41,29 @@ def decode_theta(
     anchor = wp.vec3(0.0)
     if anchor_goal != 0:
         anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
+        m = float(n - fold)
         if anchor_goal == 2:
             # "split": share the way among the folds still ahead (this one included): a fold sent its full
             # length leaves the next one a goal near its own base, the local policy's hardest case.
-            anchor = anchor / float(n - fold)
+            anchor = anchor / m
+        elif anchor_goal == 3 and m > 1.0:
+            # "elbow": segments of at least `segment` (where the local policy is surest); a goal closer than
+            # m segments gets a zig-zag: this fold's tip goes off the line toward its own forward axis, on the
+            # sphere of radius segment, leaving (m - 1) segments to the goal.
+            d = wp.length(anchor)
+            if d > 1.0e-6:
+                u = anchor / d
+                if d >= m * segment:
+                    anchor = anchor / m
+                else:
+                    rest = (m - 1.0) * segment
+                    x = (d * d + segment * segment - rest * rest) / (2.0 * d)
+                    x = wp.clamp(x, -segment, segment)
+                    h = wp.sqrt(wp.max(segment * segment - x * x, 0.0))
+                    side = wp.vec3(1.0, 0.0, 0.0) - u * u[0]
+                    if wp.length(side) < 1.0e-3:
+                        side = wp.vec3(0.0, 0.0, 1.0) - u * u[2]
+                    anchor = x * u + h * wp.normalize(side)
         r = wp.length(anchor)
         if r > reach:
             anchor = anchor * (reach / r)
@@ -92,15 +112,16 @@ def launch_decode_theta(
     subgoal: wp.array2d,
     gain: wp.array2d,
     residual: wp.array,
+    segment: float = 0.5,
     device=None,
 ) -> None:
-    """Decode the global policy's theta for every (world, fold)."""
+    """Decode the global policy's theta for every (world, fold); ``segment`` [m] is the elbow anchor's."""
     P = 3 + int(has_gain) + int(has_residual) * k
     wp.launch(
         decode_theta,
         dim=fold_base.shape,
         inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), anchor_goal, reach,
-                subgoal_scale, gain_scale, residual_scale],
+                segment, subgoal_scale, gain_scale, residual_scale],
         outputs=[theta, subgoal, gain, residual],
         device=device or theta.device,
     )

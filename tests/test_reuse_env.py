@@ -33,10 +33,34 @@ def world_frames(env, w):
     return chain_frames(env.spec, q)
 
 
-@pytest.mark.parametrize("theta", ["subgoal", "subgoal_gain_residual"])
-def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta):
+def anchor_reference(g, n, i, mode, segment, reach=0.57):
+    """The sub-goal anchor of fold i (of n), for the goal g seen from its base, the slow obvious way."""
+    m = n - i
+    if mode == "split":
+        a = g / m
+    elif m == 1:
+        a = g.copy()
+    else:
+        d = np.linalg.norm(g)
+        u = g / d
+        if d >= m * segment:
+            a = g / m
+        else:
+            rest = (m - 1) * segment
+            x = np.clip((d * d + segment**2 - rest**2) / (2 * d), -segment, segment)
+            h = np.sqrt(max(segment**2 - x * x, 0.0))
+            side = np.array([1.0, 0.0, 0.0]) - u * u[0]  # toward the fold's own forward (+x) axis
+            a = x * u + h * side / np.linalg.norm(side)
+    if np.linalg.norm(a) > reach:
+        a *= reach / np.linalg.norm(a)
+    return a
+
+
+@pytest.mark.parametrize("theta,anchor", [("subgoal", "split"), ("subgoal_gain_residual", "elbow"),
+                                          ("subgoal_gain", "elbow")])
+def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, anchor):
     local = load_policy_dir(tiny_local_dir)
-    cfg = ReuseConfig(theta=theta, decimation=1, anchor="split")
+    cfg = ReuseConfig(theta=theta, decimation=1, anchor=anchor, segment=0.4)
     env = ReuseEnv(SnakeSpec(n=3), local, reuse=cfg, num_envs=4, seed=2)
     P = cfg.theta_per_fold(6)
     assert env.num_actions == 3 * P
@@ -44,27 +68,18 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta):
     for _ in range(3):
         a = torch.randn(4, 3 * P, generator=gen) * 1.5
         env.step(a)
-    # Decode the last theta by hand, from the fold bases at the start of that step (re-decode at the current
-    # state: the env exposes its kernel's output for the pose it decoded at, so recompute at that pose).
+    # Decode the last theta again at the current pose (the env decodes every control step) and check the
+    # kernel's sub-goals, gains and residuals against the NumPy reference at that pose.
     env.raw_theta.copy_(a)
-    from modsnake_warp.kernels.theta import launch_decode_theta
-
+    env._decode_theta(env._raw_theta)
     r = cfg
-    launch_decode_theta(
-        raw_theta=env._raw_theta, fold_base=env.sim._fold_base, goal_world=env._goal_world, k=6,
-        has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code, reach=0.95 * 0.6,
-        subgoal_scale=r.subgoal_scale, gain_scale=r.gain_scale, residual_scale=r.residual_scale,
-        theta=env._theta, subgoal=env._subgoal, gain=env._gain, residual=env._residual,
-    )
     th = a.clamp(-1, 1).numpy().reshape(4, 3, P)
     goal = env.goal_world().numpy()
     for w in range(4):
         bases, tips, _ = world_frames(env, w)
         for i in range(3):
-            anchor = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3] / (3 - i)  # "split" over 3 folds
-            if np.linalg.norm(anchor) > 0.57:
-                anchor *= 0.57 / np.linalg.norm(anchor)
-            want = anchor + r.subgoal_scale * th[w, i, :3]
+            g = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3]
+            want = anchor_reference(g, 3, i, anchor, r.segment) + r.subgoal_scale * th[w, i, :3]
             assert_allclose(env.subgoal[w, i].numpy(), want, atol=1e-5)
             if r.has_gain:
                 assert_allclose(env._gain.numpy()[w, i], 1 + r.gain_scale * th[w, i, 3], atol=1e-6)

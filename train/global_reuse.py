@@ -11,7 +11,8 @@ PRESET = {
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
     "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
         "num_steps_per_env": 16,  # global steps (each = reuse.decimation control steps)
-        # theta = 0 is the anchors' prior (59 % zero-theta success on 2x6, measured): start the policy there.
+        # theta = 0 is the anchors' prior (87 % zero-theta success on 2x6, measured): start the policy there,
+        # and explore little: theta noise of std 0.05 alone took the prior from 62 % to 35 % (split anchor).
         "zero_init_actor_output": True,
         "save_interval": 50,
         "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
@@ -20,7 +21,7 @@ PRESET = {
             "hidden_dims": [256, 256],
             "activation": "elu",
             "obs_normalization": True,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.3, "std_type": "scalar"},
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.05, "std_type": "scalar"},
         },
         "critic": {"class_name": "MLPModel", "hidden_dims": [256, 256], "activation": "elu", "obs_normalization": True},
         "algorithm": {
@@ -28,7 +29,7 @@ PRESET = {
             "learning_rate": 1.0e-3,
             "schedule": "adaptive",
             "desired_kl": 0.01,
-            "entropy_coef": 0.005,
+            "entropy_coef": 0.0,
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
             "gamma": 0.99,

@@ -67,7 +67,7 @@ class ReachConfig:
         return v.from_dict(cls, d, "ReachConfig")
 
 
-ANCHORS = ("none", "goal", "split")  # index = the kernel's anchor code
+ANCHORS = ("none", "goal", "split", "elbow")  # index = the kernel's anchor code
 THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_residual")
 
 
@@ -76,8 +76,10 @@ class ReuseConfig:
     """What the global policy's theta holds per fold and how it drives the frozen local policy."""
 
     theta: str = "subgoal_gain"  # per fold: sub-goal, + gain on the local action, + residual on it
-    anchor: str = "split"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
-    #                      "split": 1/(folds ahead) of the way to it, "none": the fold's base
+    anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
+    #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
+    #                      least `segment`, zig-zagging toward near goals, "none": the fold's base
+    segment: float = 0.4  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
     residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
@@ -88,6 +90,7 @@ class ReuseConfig:
         v.one_of("ReuseConfig.theta", self.theta, THETA_MODES)
         v.one_of("ReuseConfig.anchor", self.anchor, ANCHORS)
         v.positive("ReuseConfig.subgoal_scale", self.subgoal_scale)
+        v.positive("ReuseConfig.segment", self.segment)
         v.positive("ReuseConfig.gain_scale", self.gain_scale)
         v.positive("ReuseConfig.residual_scale", self.residual_scale)
         v.int_at_least("ReuseConfig.decimation", self.decimation, 1)

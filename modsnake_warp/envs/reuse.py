@@ -235,7 +235,7 @@ class ReuseEnv(SnakeReachBase):
             has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
             gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
-            gain=self._gain, residual=self._residual, device=self.sim.device,
+            gain=self._gain, residual=self._residual, segment=r.segment, device=self.sim.device,
         )
 
     def _observe_local(self) -> None:
