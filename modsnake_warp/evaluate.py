@@ -6,6 +6,9 @@ import torch
 
 #: Seed of the held-out goal streams; training seeds are small integers, so these goals are never trained on.
 HELD_OUT_SEED = 1_000_003
+#: Seed of the validation goals that training evaluates on while it runs (curves, best-checkpoint choice):
+#: disjoint from the held-out test goals, so choosing a checkpoint never looks at them.
+VALIDATION_SEED = 2_000_003
 
 
 @torch.inference_mode()

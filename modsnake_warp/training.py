@@ -11,7 +11,7 @@ import time
 import torch
 
 from .envs import FlatEnv, LocalReachEnv, ReachConfig, ReuseConfig, ReuseEnv
-from .evaluate import HELD_OUT_SEED, run_episodes
+from .evaluate import HELD_OUT_SEED, VALIDATION_SEED, run_episodes
 from .policy_io import load_policy_dir, write_json
 from .spec import SnakeSpec
 from .validate import ConfigError
@@ -89,6 +89,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     tag = f"[{stage}]"
     ckpt = os.path.join(out, "model.pt")
+    best_ckpt = os.path.join(out, "model_best.pt")
     if resume and not os.path.isfile(ckpt):
         raise ConfigError(f"--resume: no checkpoint at {ckpt}, allowed: a directory of an earlier 'modsnake train'")
     try:
@@ -99,7 +100,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
     env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local)
-    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
+    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local, held_out=True)
     trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb"), device=device)
     if resume:
         trainer.load(ckpt)
@@ -127,7 +128,10 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         res = run_episodes(eval_env, lambda obs: policy(obs))
         entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
                  "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]}
+        best = max((h["success_rate"] for h in tr.state.history), default=-1.0)
         tr.state.history.append(entry)
+        if preset["keep_best"] and res["success_rate"] > best:
+            tr.save(best_ckpt)  # PPO can collapse late (measured on layer 2): keep the best validated policy
         return res
 
     last_train = [None]
@@ -136,7 +140,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         it = info["iteration"]
         held = ""
         if (eval_every and it % eval_every == 0) or it == end_it:
-            held = f"  held-out {100 * evaluate(tr)['success_rate']:5.1f}%"
+            held = f"  validation {100 * evaluate(tr)['success_rate']:5.1f}%"
         if it % preset["runner"]["save_interval"] == 0:
             tr.save(ckpt)
         if info["train_success"] is not None:
@@ -157,9 +161,17 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         say(f"{tag} interrupted at iteration {trainer.state.iteration}; checkpoint saved to {ckpt} (--resume)")
         sys.exit(130)
     trainer.save(ckpt)
-    trainer.runner.export_policy_to_jit(out, "policy.pt")
-    final = run_episodes(eval_env, lambda obs: trainer.policy()(obs))
     st = trainer.state
+    selected = st.iteration
+    if preset["keep_best"] and os.path.isfile(best_ckpt) and st.history:
+        best = max(st.history, key=lambda h: h["success_rate"])
+        if best["iteration"] != st.iteration:
+            trainer.load(best_ckpt)  # the exported policy is the best validated one; model.pt stays the last
+            trainer.state = st
+        selected = best["iteration"]
+    trainer.runner.export_policy_to_jit(out, "policy.pt")
+    test_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
+    final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
     s90, t90 = steps_to(st.history, 0.9)
     metrics = {
         "stage": stage,
@@ -171,7 +183,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         "iterations": st.iteration,
         "train_wall_s": round(st.wall_s, 2),
         "total_wall_s": round(time.time() - t_start, 2),
-        "env_steps_to_90": s90,
+        "selected_iteration": selected,
+        "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
         "history": st.history,
         "device": device,
@@ -180,7 +193,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     if stage == "global":
         metrics["local_env_steps"] = config["local_steps"]
     write_json(os.path.join(out, "metrics.json"), metrics)
-    say(f"{tag} done: held-out success {100 * final['success_rate']:.1f}% "
+    say(f"{tag} done: held-out success {100 * final['success_rate']:.1f}% (policy of iteration {selected}) "
         f"(median final distance {1e3 * final['median_final_distance_m']:.1f} mm) after "
         f"{_fmt_steps(st.env_steps)} steps, {_fmt_time(st.wall_s)} training; policy in {out}/policy.pt")
     return metrics

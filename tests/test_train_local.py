@@ -124,3 +124,38 @@ def test_cli_rejects_non_positive_counts(capsys):
     with pytest.raises(SystemExit) as e:
         main(["train", "local", "--iterations", "0"])
     assert e.value.code == 2 and "--iterations: got 0, allowed: an integer >= 1" in capsys.readouterr().err
+
+
+def test_keep_best_exports_the_best_validated_policy(tmp_path, monkeypatch):
+    """With validation success 0.5, 0.9, 0.3 the exported policy is iteration 2's, model.pt the last."""
+    import modsnake_warp.training as training
+
+    real = training.run_episodes
+    scores = iter([0.5, 0.9, 0.3])
+    calls = []
+
+    def fake(env, act):
+        res = real(env, act)
+        if len(calls) < 3:  # the three validation evaluations; the final test evaluation stays real
+            res["success_rate"] = next(scores)
+        calls.append(res["success_rate"])
+        return res
+
+    monkeypatch.setattr(training, "run_episodes", fake)
+    out = str(tmp_path / "best")
+    m = training.train_local(out, overrides={"num_envs": 8, "iterations": 3, "eval_every": 1, "eval_episodes": 8},
+                             quiet=True)
+    assert m["selected_iteration"] == 2 and [h["success_rate"] for h in m["history"]] == [0.5, 0.9, 0.3]
+    best = torch.load(os.path.join(out, "model_best.pt"), weights_only=False)
+    last = torch.load(os.path.join(out, "model.pt"), weights_only=False)
+    assert best["infos"]["train_state"]["iteration"] == 2 and last["infos"]["train_state"]["iteration"] == 3
+    script = torch.jit.load(os.path.join(out, "policy.pt"))
+    x = torch.randn(4, 30)
+    env = LocalReachEnv(SnakeSpec(), num_envs=2)
+    for ck, same in ((best, True), (last, False)):
+        trainer = PPOTrainer(env, load_preset("local")["runner"])
+        trainer.alg.actor.load_state_dict(ck["actor_state_dict"])
+        from tensordict import TensorDict
+
+        out_ck = trainer.policy()(TensorDict({"policy": x}, batch_size=[4]))
+        assert torch.allclose(script(x), out_ck, atol=1e-6) == same

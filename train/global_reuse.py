@@ -4,8 +4,9 @@ PRESET = {
     "num_envs": 256,  # parallel worlds (each an n-fold snake)
     "iterations": 400,  # PPO iterations
     "seed": 0,
-    "eval_every": 25,  # held-out evaluation every N iterations (0 = only at the end)
-    "eval_episodes": 1000,  # held-out goals per evaluation
+    "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
+    "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
+    "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight

@@ -4,8 +4,9 @@ PRESET = {
     "num_envs": 1024,  # parallel worlds
     "iterations": 300,  # PPO iterations (num_envs * num_steps_per_env env steps each)
     "seed": 0,
-    "eval_every": 25,  # held-out evaluation every N iterations (0 = only at the end)
-    "eval_episodes": 1000,  # held-out goals per evaluation
+    "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
+    "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
+    "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 
-from modsnake_warp.validate import ConfigError, int_at_least
+from modsnake_warp.validate import ConfigError, boolean, int_at_least
 
 STAGES = ("local", "global", "flat")
 FREE = ("spec", "reach", "reuse")  # sections validated by their dataclasses, not by the preset's keys
@@ -45,5 +45,6 @@ def check_counts(preset: dict) -> None:
     int_at_least("preset.iterations", preset["iterations"], 1)
     int_at_least("preset.eval_episodes", preset["eval_episodes"], 1)
     int_at_least("preset.eval_every", preset["eval_every"], 0)
+    boolean("preset.keep_best", preset["keep_best"])
     int_at_least("preset.runner.num_steps_per_env", preset["runner"]["num_steps_per_env"], 1)
     int_at_least("preset.runner.save_interval", preset["runner"]["save_interval"], 1)

@@ -1,0 +1,43 @@
+"""θ ablation: evaluate global policies trained with different θ modes on the same held-out goals.
+
+    python benchmarks/theta_ablation.py DIR [DIR ...] [--episodes 1000] [--markdown]
+
+Each DIR is a `modsnake train global` output; the table shows its θ mode, anchor, training env steps, held-out
+success and mean final distance, all on the same goal stream (the held-out seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("dirs", nargs="+")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--markdown", action="store_true")
+    args = p.parse_args()
+    from modsnake_warp.cli import _setup_runtime, evaluate_policy_dir
+
+    device = _setup_runtime("cpu")
+    rows = []
+    for d in args.dirs:
+        cfg = json.load(open(f"{d}/config.json"))
+        metrics = json.load(open(f"{d}/metrics.json"))
+        res = evaluate_policy_dir(d, args.episodes, None, device)
+        rows.append({"dir": d, "theta": cfg["reuse"]["theta"], "anchor": cfg["reuse"]["anchor"],
+                     "n": cfg["preset"]["spec"].get("n", 2), "env_steps": metrics["env_steps"],
+                     "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]})
+    if args.markdown:
+        print("| θ | anchor | n | global env steps | held-out success | mean final distance |")
+        print("|---|---|---:|---:|---:|---:|")
+        for r in rows:
+            print(f"| {r['theta']} | {r['anchor']} | {r['n']} | {r['env_steps'] / 1e6:.2f}M | "
+                  f"{100 * r['success_rate']:.1f} % | {1e3 * r['mean_final_distance_m']:.1f} mm |")
+    else:
+        print(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
