@@ -8,12 +8,12 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
-from ..kernels.resets import launch_reset_reach_episodes
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
 from ..kernels.targets import launch_apply_fold_actions
 from ..sim import Sim
 from ..spec import SnakeSpec
 from .config import ReachConfig
+from .episodes import start_episodes
 
 AXIS_CODE = {"x": 0, "y": 1, "z": 2}
 
@@ -66,9 +66,6 @@ class LocalReachEnv(VecEnv):
         self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
         self.done_flags = wp.to_torch(self._done)
         self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
-        lo, hi = self.spec.target_low, self.spec.target_high
-        self._goal_range = (self.cfg.goal_q_scale * lo, self.cfg.goal_q_scale * hi)
-        self._init_range = (self.cfg.init_q_scale * lo, self.cfg.init_q_scale * hi)
         self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ VecEnv API
@@ -122,19 +119,7 @@ class LocalReachEnv(VecEnv):
         )
 
     def _reset(self, mask: torch.Tensor) -> None:
-        s = self.sim
-        self.done_flags.copy_(mask)
-        launch_reset_reach_episodes(
-            done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
-            goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
-            near=(self.cfg.near_goal_fraction, self.cfg.near_goal_radius),
-            episode=self._episode,
-            joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
-            joint_target=s.control.joint_target_q, goal_in_base=self._goal, goal_world=self._goal_world,
-            action=self._action,
-            prev_action=self._prev_action, device=s.device,
-        )
-        s.refresh(mask)
+        start_episodes(self, mask, self._goal)
         self._observe()
         self.prev_dist[mask] = self.dist[mask]
         self.episode_length_buf[mask] = 0

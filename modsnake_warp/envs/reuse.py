@@ -13,7 +13,6 @@ from ..kernels.observations import (
     launch_compute_fold_observations,
     launch_compute_global_observations,
 )
-from ..kernels.resets import launch_reset_reach_episodes
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
 from ..kernels.targets import launch_apply_fold_actions
 from ..kernels.theta import launch_decode_theta, launch_modulate_local_actions
@@ -21,6 +20,7 @@ from ..sim import Sim
 from ..spec import SnakeSpec
 from ..validate import ConfigError
 from .config import ReachConfig, ReuseConfig
+from .episodes import start_episodes
 from .local_reach import AXIS_CODE
 
 
@@ -60,9 +60,6 @@ class SnakeReachBase(VecEnv):
         self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
         self.done_flags = wp.to_torch(self._done)
         self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
-        lo, hi = spec.target_low, spec.target_high
-        self._goal_range = (task.goal_q_scale * lo, task.goal_q_scale * hi)
-        self._init_range = (task.init_q_scale * lo, task.init_q_scale * hi)
 
     # ------------------------------------------------------------------ VecEnv API
     def get_observations(self) -> TensorDict:
@@ -113,19 +110,9 @@ class SnakeReachBase(VecEnv):
         )
 
     def _reset(self, mask: torch.Tensor) -> None:
-        s = self.sim
-        self.done_flags.copy_(mask)
-        launch_reset_reach_episodes(
-            done=self._done, seed=self.seed, axes=self._axes, link_length=self.spec.link_length,
-            goal_range=self._goal_range, init_range=self._init_range, joint_X_p=s.model.joint_X_p,
-            near=(self.cfg.near_goal_fraction, self.cfg.near_goal_radius),
-            episode=self._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
-            joint_target=s.control.joint_target_q, goal_in_base=self._goal_mount, goal_world=self._goal_world,
-            action=self._action, prev_action=self._prev_action, device=s.device,
-        )
+        start_episodes(self, mask, self._goal_mount)
         self.theta[mask] = 0.0
         wp.to_torch(self._prev_theta).view(self.num_envs, -1)[mask] = 0.0
-        s.refresh(mask)
         self._on_reset(mask)
         self._observe_global()
         self.prev_dist[mask] = self.dist[mask]

@@ -1,0 +1,29 @@
+"""Episode starts shared by the reach envs: per-world seeded start poses and goals, then forward kinematics."""
+
+from __future__ import annotations
+
+import torch
+
+from ..kernels.resets import launch_reset_reach_episodes
+
+
+def goal_and_init_ranges(spec, cfg) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Joint-angle ranges the goals and the start poses are drawn from (fractions of the target range)."""
+    lo, hi = spec.target_low, spec.target_high
+    return (cfg.goal_q_scale * lo, cfg.goal_q_scale * hi), (cfg.init_q_scale * lo, cfg.init_q_scale * hi)
+
+
+def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
+    """New episodes in the worlds of ``mask`` [W] bool: draw start poses and goals (into ``goal_in_mount``
+    [W, 1] and ``env._goal_world``), clear the actions, and recompute those worlds' link and fold frames."""
+    s = env.sim
+    env.done_flags.copy_(mask)
+    goal_range, init_range = goal_and_init_ranges(env.spec, env.cfg)
+    launch_reset_reach_episodes(
+        done=env._done, seed=env.seed, axes=env._axes, link_length=env.spec.link_length, goal_range=goal_range,
+        init_range=init_range, joint_X_p=s.model.joint_X_p, near=(env.cfg.near_goal_fraction, env.cfg.near_goal_radius),
+        episode=env._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
+        joint_target=s.control.joint_target_q, goal_in_base=goal_in_mount, goal_world=env._goal_world,
+        action=env._action, prev_action=env._prev_action, device=s.device,
+    )
+    s.refresh(mask)
