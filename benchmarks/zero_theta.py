@@ -1,0 +1,41 @@
+"""What the frozen local policy achieves on the n-fold snake with theta = 0: the sub-goal anchors alone.
+
+    python benchmarks/zero_theta.py --local DIR [--folds 2] [--anchor elbow] [--segment 0.4] [--episodes 500]
+
+Prints held-out success, median final distance and success by goal distance (same goals as `modsnake eval`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--local", required=True, help="a local policy directory")
+    p.add_argument("--folds", type=int, default=2)
+    p.add_argument("--anchor", default="elbow", choices=["none", "goal", "split", "elbow"])
+    p.add_argument("--segment", type=float, default=0.4)
+    p.add_argument("--decimation", type=int, default=5)
+    p.add_argument("--episodes", type=int, default=500)
+    args = p.parse_args()
+    import torch
+
+    from modsnake_warp import SnakeSpec
+    from modsnake_warp.cli import _setup_runtime
+    from modsnake_warp.envs import ReuseConfig, ReuseEnv
+    from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
+    from modsnake_warp.policy_io import load_policy_dir
+
+    _setup_runtime("cpu")
+    reuse = ReuseConfig(anchor=args.anchor, segment=args.segment, decimation=args.decimation)
+    env = ReuseEnv(SnakeSpec(n=args.folds), load_policy_dir(args.local), reuse=reuse, num_envs=args.episodes,
+                   seed=HELD_OUT_SEED)
+    res = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
+    res.pop("final_distance_m")
+    print(json.dumps({"folds": args.folds, "anchor": args.anchor, "segment": args.segment, **res}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
