@@ -27,8 +27,10 @@ PRESET = {
         "critic": {"class_name": "MLPModel", "hidden_dims": [256, 256], "activation": "elu", "obs_normalization": True},
         "algorithm": {
             "class_name": "PPO",
-            "learning_rate": 1.0e-3,
-            "schedule": "adaptive",
+            # Measured: adaptive KL at 1e-3 peaked at 91 % held-out after 4.6M steps, then collapsed to 61-71 %;
+            # a fixed 3e-4 climbs steadily (docs/benchmarks.md).
+            "learning_rate": 3.0e-4,
+            "schedule": "fixed",
             "desired_kl": 0.01,
             "entropy_coef": 0.0,
             "num_learning_epochs": 5,
