@@ -63,7 +63,7 @@ def test_torchscript_policy_loads_with_torch_alone_and_matches_actor(trained):
     from_script = torch.tensor(json.loads(run.stdout))
     env = LocalReachEnv(SnakeSpec(), num_envs=2)
     trainer = PPOTrainer(env, load_preset("local")["runner"])
-    trainer.load(os.path.join(trained, "model.pt"))
+    trainer.load(os.path.join(trained, "model_best.pt"))  # policy.pt is the best validated checkpoint
     from tensordict import TensorDict
 
     x = torch.linspace(-1, 1, 60).view(2, 30)

@@ -327,7 +327,7 @@ def test_bad_input_is_a_clear_error_and_leaves_no_file(tmp_path):
         (["--random", "--seconds", "0", "--out", str(out / "x.usda")], lit("--seconds: got 0.0, allowed")),
         (["--random", "--seconds", "0.001", "--out", str(out / "x.usda")], lit("--seconds: got 0.001, allowed")),
         (["--random", "--joints", "0", "--out", str(out / "x.usda")], lit("--joints: got 0")),
-        (["--random", "--stage", "bogus", "--out", str(out / "x.usda")], lit("allowed stages: ['global', 'local']")),
+        (["--random", "--stage", "bogus", "--out", str(out / "x.usda")], lit("allowed stages: ['flat', 'global', 'local']")),
         (["--random", "--stage", "global", "--out", str(out / "x.usda")], lit("'global' needs --policy")),
         (["--policy", pol_dir, "--joints", "5", "--out", str(out / "x.usda")], lit("SnakeSpec.k is 5")),
         (["--policy", wrong_dir, "--out", str(keep)], "--policy: .*does not take this env's observations"),
