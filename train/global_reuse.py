@@ -2,7 +2,7 @@
 
 PRESET = {
     "num_envs": 256,  # parallel worlds (each an n-fold snake)
-    "iterations": 400,  # PPO iterations
+    "iterations": 300,  # PPO iterations
     "seed": 0,
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)

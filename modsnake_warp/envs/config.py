@@ -75,7 +75,8 @@ THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_resi
 class ReuseConfig:
     """What the global policy's theta holds per fold and how it drives the frozen local policy."""
 
-    theta: str = "subgoal_gain"  # per fold: sub-goal, + gain on the local action, + residual on it
+    theta: str = "subgoal_residual"  # per fold: sub-goal, + gain on the local action, + residual on it (ablation
+    #                                  in docs/benchmarks.md: residual best at equal budget)
     anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
     #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
     #                      least `segment`, zig-zagging toward near goals, "none": the fold's base
