@@ -16,18 +16,18 @@ from modsnake_warp.policy_io import load_policy_dir
 TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_episodes=8", "--set", "eval_every=1"]
 
 
-def test_flat_env_contract_and_same_goals_as_reuse(tiny_local_dir):
-    flat = FlatEnv(SnakeSpec(), num_envs=6, seed=4)
-    reuse = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir), num_envs=6, seed=4)
+def test_flat_env_contract_and_same_goals_as_reuse(tiny_local_dir, device):
+    flat = FlatEnv(SnakeSpec(), num_envs=6, device=device, seed=4)
+    reuse = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir, device), num_envs=6, device=device, seed=4)
     assert torch.equal(flat.goal_world(), reuse.goal_world()), "same goal stream for both methods"
     assert flat.num_actions == 12 and flat.max_episode_length == 100
-    before = flat.sim.command.clone()
+    before = flat.sim.command.clone().cpu()
     a = torch.randn(6, 12, generator=torch.Generator().manual_seed(0)) * 2
-    obs, rew, done, extras = flat.step(a)
+    obs, rew, done, extras = flat.step(a.to(flat.device))
     want = (before + 0.1 * a.clamp(-1, 1)).clamp(-1.45, 1.45)
-    assert_allclose(flat.sim.command.numpy(), want.numpy(), atol=1e-6)
+    assert_allclose(flat.sim.command.cpu().numpy(), want.numpy(), atol=1e-6)
     # The previous action sits in the observation's last n*k slots.
-    assert_allclose(obs["policy"][:, -12:].numpy(), a.clamp(-1, 1).numpy(), atol=1e-6)
+    assert_allclose(obs["policy"][:, -12:].cpu().numpy(), a.clamp(-1, 1).numpy(), atol=1e-6)
     assert obs["policy"].shape == (6, flat.obs_dim) and rew.shape == (6,) and torch.isfinite(rew).all()
     assert "/reward/distance" in extras["log"]
 

@@ -117,11 +117,11 @@ def test_global_observation_reference(tiny_local_dir):
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])
-def test_one_batched_local_call_over_all_folds(tiny_local_dir, n):
-    local = load_policy_dir(tiny_local_dir)
+def test_one_batched_local_call_over_all_folds(tiny_local_dir, n, device):
+    local = load_policy_dir(tiny_local_dir, device)
     local.policy = CountingPolicy(local.policy)
-    env = ReuseEnv(SnakeSpec(n=n), local, reuse=ReuseConfig(decimation=5), num_envs=7, seed=0)
-    obs, rew, done, extras = env.step(torch.zeros(7, env.num_actions))
+    env = ReuseEnv(SnakeSpec(n=n), local, reuse=ReuseConfig(decimation=5), num_envs=7, device=device, seed=0)
+    obs, rew, done, extras = env.step(torch.zeros(7, env.num_actions, device=env.device))
     assert local.policy.shapes == [(7 * n, 30)] * 5
     assert obs["policy"].shape == (7, env.obs_dim) and rew.shape == (7,) and torch.isfinite(rew).all()
     assert env.max_episode_length == 20 and env.control_steps_per_step == 5
