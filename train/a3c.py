@@ -1,0 +1,159 @@
+"""A3C (asynchronous advantage actor-critic), the paper's second baseline, written here: no kept library has it.
+
+Several worker processes (``torch.multiprocessing``, spawn), each with its own batch of Newton worlds (a
+:class:`~modsnake_warp.envs.FlatEnv` of its own seed), roll out ``n_steps`` with a private copy of the model,
+compute n-step advantages, and write their gradients into ONE shared actor-critic whose Adam statistics live in
+shared memory too; the optimizer steps without a lock (Hogwild). Environment steps are counted in a shared
+counter; every worker stops when the budget is spent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.multiprocessing as mp
+from torch import nn
+
+
+@dataclass(kw_only=True)
+class A3CConfig:
+    """A3C settings (network sizes match the flat PPO preset's)."""
+
+    workers: int = 2  # asynchronous worker processes [-]
+    worlds_per_worker: int = 64  # Newton worlds each worker steps [-]
+    n_steps: int = 5  # rollout length before each update (n-step returns) [-]
+    total_env_steps: int = 1_000_000  # budget over all workers, in control steps [-]
+    hidden: tuple[int, ...] = (256, 256)
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    entropy_coef: float = 0.001
+    value_coef: float = 0.5
+    max_grad_norm: float = 1.0
+    init_std: float = 0.5
+    seed: int = 0
+
+
+def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
+    layers, last = [], inp
+    for h in hidden:
+        layers += [nn.Linear(last, h), nn.ELU()]
+        last = h
+    return nn.Sequential(*layers, nn.Linear(last, out))
+
+
+class ActorCritic(nn.Module):
+    """Gaussian actor (state-independent std) and value critic; observations scaled by fixed running stats."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden=(256, 256), init_std: float = 0.5):
+        super().__init__()
+        self.actor = _mlp(obs_dim, hidden, act_dim)
+        self.critic = _mlp(obs_dim, hidden, 1)
+        self.log_std = nn.Parameter(torch.full((act_dim,), math.log(init_std)))
+
+    def forward(self, obs: torch.Tensor):
+        """obs [B, obs_dim] -> (action distribution, value [B])."""
+        mean = self.actor(obs)
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean)), self.critic(obs).squeeze(-1)
+
+    def act_deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        """The mean action (evaluation)."""
+        return self.actor(obs)
+
+
+class SharedAdam(torch.optim.Adam):
+    """Adam whose moment estimates and step counts sit in shared memory: all workers update one set."""
+
+    def __init__(self, params, lr: float):
+        super().__init__(params, lr=lr)
+        for group in self.param_groups:
+            for p in group["params"]:
+                state = self.state[p]
+                state["step"] = torch.zeros(())
+                state["exp_avg"] = torch.zeros_like(p.data)
+                state["exp_avg_sq"] = torch.zeros_like(p.data)
+                for v in state.values():
+                    v.share_memory_()
+
+
+def n_step_targets(rewards, values, dones, last_value, gamma: float) -> torch.Tensor:
+    """Discounted n-step returns [T, B], bootstrapped from ``last_value`` and cut at episode ends."""
+    out = torch.zeros_like(rewards)
+    ret = last_value
+    for t in reversed(range(rewards.shape[0])):
+        ret = rewards[t] + gamma * (1.0 - dones[t]) * ret
+        out[t] = ret
+    return out
+
+
+def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updates, ready, cfg: A3CConfig,
+           spec_dict: dict, reach_dict: dict) -> None:
+    """One asynchronous worker: its own FlatEnv, its own model copy, gradients into ``shared``."""
+    import warp as wp
+
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed * 1000 + rank)
+    from modsnake_warp import SnakeSpec
+    from modsnake_warp.envs import FlatEnv, ReachConfig
+
+    env = FlatEnv(SnakeSpec.from_dict(spec_dict), ReachConfig.from_dict(reach_dict), cfg.worlds_per_worker,
+                  seed=cfg.seed * 1000 + rank)
+    local = ActorCritic(env.obs_dim, env.num_actions, cfg.hidden, cfg.init_std)
+    obs = env.get_observations()["policy"]
+    ready.wait()  # start together: building Newton worlds takes seconds, and a small budget would go to one worker
+    while counter.value < cfg.total_env_steps:
+        local.load_state_dict(shared.state_dict())
+        logps, values, rewards, dones, entropies = [], [], [], [], []
+        for _ in range(cfg.n_steps):
+            dist, value = local(obs)
+            action = dist.sample()
+            obs, rew, done, _ = env.step(action.detach())
+            obs = obs["policy"]
+            logps.append(dist.log_prob(action).sum(-1))
+            entropies.append(dist.entropy().sum(-1))
+            values.append(value)
+            rewards.append(rew)
+            dones.append(done.float())
+        with torch.no_grad():
+            _, last_value = local(obs)
+        values_t = torch.stack(values)
+        targets = n_step_targets(torch.stack(rewards), values_t.detach(), torch.stack(dones), last_value, cfg.gamma)
+        adv = targets - values_t
+        loss = (-(torch.stack(logps) * adv.detach()).mean() + cfg.value_coef * adv.pow(2).mean()
+                - cfg.entropy_coef * torch.stack(entropies).mean())
+        local.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(local.parameters(), cfg.max_grad_norm)
+        for lp, sp in zip(local.parameters(), shared.parameters()):
+            sp.grad = lp.grad.clone()  # Hogwild: no lock around the shared step
+        optimizer.step()
+        with counter.get_lock():
+            counter.value += cfg.worlds_per_worker * cfg.n_steps
+        updates[rank] += 1
+
+
+def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, act_dim: int):
+    """Run ``cfg.workers`` asynchronous workers until ``cfg.total_env_steps``; returns (shared model, updates per
+    worker, env steps done, the shared Adam's step count)."""
+    torch.manual_seed(cfg.seed)
+    shared = ActorCritic(obs_dim, act_dim, cfg.hidden, cfg.init_std)
+    shared.share_memory()
+    optimizer = SharedAdam(shared.parameters(), cfg.learning_rate)
+    ctx = mp.get_context("spawn")  # Warp and Newton do not survive a fork
+    counter = ctx.Value("l", 0)
+    updates = ctx.Array("l", cfg.workers)
+    ready = ctx.Barrier(cfg.workers)
+    procs = [ctx.Process(target=worker, args=(r, shared, optimizer, counter, updates, ready, cfg, spec_dict, reach_dict))
+             for r in range(cfg.workers)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    bad = [p.exitcode for p in procs if p.exitcode != 0]
+    if bad:
+        raise RuntimeError(f"A3C worker(s) failed with exit code(s) {bad}")
+    adam_steps = int(next(iter(optimizer.state.values()))["step"])
+    return shared, list(updates), counter.value, adam_steps
