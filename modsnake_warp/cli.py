@@ -63,6 +63,17 @@ def cmd_train(args) -> int:
     if args.stage != "global" and args.local is not None:
         raise ConfigError("--local: only for 'train global' (the frozen layer-1 policy it reuses)")
     out = args.out or os.path.join("runs", args.stage)
+    if args.stage == "a3c":
+        from .training import train_a3c_stage
+
+        for flag, value in (("--iterations", args.iterations), ("--num-envs", args.num_envs)):
+            if value is not None:
+                raise ConfigError(f"{flag}: not used by a3c, allowed: --set a3c.total_env_steps=N / "
+                                  "a3c.worlds_per_worker=N / a3c.workers=N")
+        if args.resume:
+            raise ConfigError("--resume: not supported by a3c yet")
+        train_a3c_stage(out, device=device, overrides=_parse_sets(args.set), seed=args.seed)
+        return 0
     train_stage(args.stage, out, device=device, overrides=_parse_sets(args.set), seed=args.seed,
                 num_envs=args.num_envs, iterations=args.iterations, resume=args.resume, local_dir=args.local)
     return 0
@@ -142,9 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.set_defaults(func=cmd_pipeline)
 
     tr = sub.add_parser("train", help="train one stage from its preset")
-    tr.add_argument("stage", choices=["local", "global", "flat"],
+    tr.add_argument("stage", choices=["local", "global", "flat", "a3c"],
                     help="local = one grounded fold (layer 1); global = theta policy over a frozen local one "
-                         "(layer 2); flat = one policy on all joints (baseline)")
+                         "(layer 2); flat = one policy on all joints (PPO baseline); a3c = the A3C baseline")
     tr.add_argument("--local", default=None, metavar="DIR", help="global only: the layer-1 policy directory to reuse")
     tr.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     tr.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")

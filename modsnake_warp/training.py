@@ -218,3 +218,53 @@ def train_local(out: str, **kwargs) -> dict:
 def train_global(out: str, local_dir: str, **kwargs) -> dict:
     """Train layer 2 over the frozen local policy in ``local_dir`` into ``out`` (see :func:`train_stage`)."""
     return train_stage("global", out, local_dir=local_dir, **kwargs)
+
+
+def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
+                    quiet: bool = False) -> dict:
+    """Train the A3C baseline (asynchronous workers on CPU) into ``out``: TorchScript actor, spec, config,
+    metrics with the held-out success of the deterministic actor."""
+    import dataclasses
+
+    from modsnake_warp.train.a3c import A3CConfig, train_a3c
+    from modsnake_warp.train.presets import load_preset, merge
+    from modsnake_warp.validate import from_dict as build
+
+    if device != "cpu":
+        raise ConfigError(f"--device: got {device!r}, allowed: 'cpu' (A3C workers share CPU tensors)")
+    preset = merge(load_preset("a3c"), overrides or {})
+    if seed is not None:
+        preset["seed"] = seed
+    cfg = build(A3CConfig, {**preset["a3c"], "seed": preset["seed"]}, "A3CConfig")
+    spec = SnakeSpec.from_dict(preset["spec"])
+    reach = ReachConfig.from_dict(preset["reach"])
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"--out: cannot create {out} ({e.strerror})") from None
+    probe = FlatEnv(spec, reach, num_envs=1)
+    say(f"[a3c] {spec.n}x{spec.k} snake, {cfg.workers} workers x {cfg.worlds_per_worker} worlds, "
+        f"{cfg.total_env_steps} env steps; writing {out}")
+    t0 = time.time()
+    shared, updates, steps, adam_steps = train_a3c(cfg, spec.to_dict(), reach.to_dict(), probe.obs_dim,
+                                                   probe.num_actions)
+    wall = time.time() - t0
+    actor = shared.actor.eval()
+    traced = torch.jit.trace(actor, torch.zeros(1, probe.obs_dim))
+    traced.save(os.path.join(out, "policy.pt"))
+    test_env = FlatEnv(spec, reach.held_out(), preset["eval_episodes"], seed=HELD_OUT_SEED)
+    with torch.no_grad():
+        final = run_episodes(test_env, lambda obs: actor(obs["policy"]))
+    config = {"stage": "a3c", "preset": preset, "reach": reach.to_dict(), "a3c": dataclasses.asdict(cfg),
+              "device": device}
+    write_json(os.path.join(out, "spec.json"), spec.to_dict())
+    write_json(os.path.join(out, "config.json"), config)
+    metrics = {"stage": "a3c", "success_rate": final["success_rate"],
+               "mean_final_distance_m": final["mean_final_distance_m"], "eval_episodes": final["episodes"],
+               "env_steps": steps, "train_wall_s": round(wall, 2), "updates_per_worker": updates,
+               "shared_adam_steps": adam_steps, "seed": preset["seed"]}
+    write_json(os.path.join(out, "metrics.json"), metrics)
+    say(f"[a3c] done: held-out success {100 * final['success_rate']:.1f}% after {_fmt_steps(steps)} steps, "
+        f"{_fmt_time(wall)}; updates per worker {updates}; policy in {out}/policy.pt")
+    return metrics

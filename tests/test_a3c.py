@@ -29,3 +29,23 @@ def test_two_workers_update_the_shared_parameters():
     assert max(updates) < adam_steps <= sum(updates)
     after = shared.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before), "shared parameters unchanged"
+
+
+def test_train_a3c_cli_writes_a_policy_that_evaluates(tmp_path, capsys):
+    import json
+    import os
+
+    from modsnake_warp.cli import main
+
+    out = str(tmp_path / "a3c")
+    argv = ["train", "a3c", "--out", out, "--set", "a3c.worlds_per_worker=4", "--set", "a3c.total_env_steps=200",
+            "--set", "eval_episodes=8", "--set", "a3c.hidden=[16,16]"]
+    assert main(argv) == 0
+    m = json.load(open(os.path.join(out, "metrics.json")))
+    assert m["stage"] == "a3c" and m["env_steps"] >= 200 and 0.0 <= m["success_rate"] <= 1.0
+    assert torch.jit.load(os.path.join(out, "policy.pt"))(torch.zeros(2, FlatEnv(SnakeSpec(), num_envs=1).obs_dim)).shape == (2, 12)
+    capsys.readouterr()
+    assert main(["train", "a3c", "--iterations", "3", "--out", out]) == 2
+    assert "--iterations: not used by a3c" in capsys.readouterr().err
+    assert main(["train", "a3c", "--set", "a3c.workers=0", "--out", out]) == 2
+    assert "A3CConfig.workers: got 0, allowed: an integer >= 1" in capsys.readouterr().err

@@ -34,6 +34,20 @@ class A3CConfig:
     init_std: float = 0.5
     seed: int = 0
 
+    def __post_init__(self):
+        from modsnake_warp import validate as v
+
+        self.hidden = tuple(self.hidden)
+        for name in ("workers", "worlds_per_worker", "n_steps", "total_env_steps"):
+            v.int_at_least(f"A3CConfig.{name}", getattr(self, name), 1)
+        if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
+            raise v.ConfigError(f"A3CConfig.hidden: got {self.hidden!r}, allowed: a non-empty list of integers >= 1")
+        for name in ("learning_rate", "init_std", "max_grad_norm"):
+            v.positive(f"A3CConfig.{name}", getattr(self, name))
+        v.in_range("A3CConfig.gamma", self.gamma, 0.0, 1.0)
+        v.non_negative("A3CConfig.entropy_coef", self.entropy_coef)
+        v.non_negative("A3CConfig.value_coef", self.value_coef)
+
 
 def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
     layers, last = [], inp
@@ -157,3 +171,13 @@ def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, a
         raise RuntimeError(f"A3C worker(s) failed with exit code(s) {bad}")
     adam_steps = int(next(iter(optimizer.state.values()))["step"])
     return shared, list(updates), counter.value, adam_steps
+
+
+#: Preset of the A3C baseline (data): the flat task of the same snake, the A3C settings above.
+PRESET = {
+    "seed": 0,
+    "eval_episodes": 1000,  # held-out goals for the final evaluation
+    "spec": {},  # SnakeSpec overrides: the n-fold snake (default 2 x 6)
+    "reach": {},  # ReachConfig of the task (as for the flat PPO and reuse methods)
+    "a3c": {},  # A3CConfig overrides (workers, worlds_per_worker, n_steps, total_env_steps, ...)
+}

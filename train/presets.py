@@ -6,8 +6,8 @@ import copy
 
 from modsnake_warp.validate import ConfigError, boolean, int_at_least
 
-STAGES = ("local", "global", "flat")
-FREE = ("spec", "reach", "reuse")  # sections validated by their dataclasses, not by the preset's keys
+STAGES = ("local", "global", "flat", "a3c")
+FREE = ("spec", "reach", "reuse", "a3c")  # sections validated by their dataclasses, not by the preset's keys
 
 
 def load_preset(stage: str) -> dict:
@@ -20,6 +20,8 @@ def load_preset(stage: str) -> dict:
         from .global_reuse import PRESET
     elif stage == "flat":
         from .flat import PRESET
+    elif stage == "a3c":
+        from .a3c import PRESET
     return copy.deepcopy(PRESET)
 
 
