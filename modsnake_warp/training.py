@@ -117,7 +117,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     what = {"local": f"k={spec.k} fold", "global": f"{spec.n}x{spec.k} snake over the frozen local policy",
             "flat": f"{spec.n}x{spec.k} snake, one flat policy on all {spec.dof} joints"}[stage]
     say(f"{tag} {what}, {preset['num_envs']} worlds on {device} ({env.sim.solver_name}), {preset['iterations']} "
-        f"iterations x {trainer.steps_per_iteration} steps; held-out: {preset['eval_episodes']} goals; writing {out}")
+        f"iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} validation goals while training, "
+        f"{preset['eval_episodes']} held-out at the end; writing {out}")
 
     start_it = trainer.state.iteration
     end_it = start_it + preset["iterations"]
