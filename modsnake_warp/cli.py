@@ -89,7 +89,7 @@ def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str,
     spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
     pol.check_fold_matches(spec)
     local = load_policy_dir(os.path.join(path, "local"), device) if pol.stage == "global" else None
-    if pol.stage in ("global", "flat") and spec.n != pol.spec.n:
+    if pol.stage in ("global", "flat", "a3c") and spec.n != pol.spec.n:
         raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the policy was trained for "
                           f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n)")
     env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local,

@@ -62,9 +62,9 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
         return LocalReachEnv(spec, reach, num_envs, device, seed=seed)
     if stage == "global":
         return ReuseEnv(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
-    if stage == "flat":
+    if stage in ("flat", "a3c"):  # both baselines act on all joints of the same task
         return FlatEnv(spec, reach, num_envs, device, seed=seed)
-    raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global', 'flat')")
+    raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global', 'flat', 'a3c')")
 
 
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,

@@ -45,6 +45,8 @@ def test_train_a3c_cli_writes_a_policy_that_evaluates(tmp_path, capsys):
     assert m["stage"] == "a3c" and m["env_steps"] >= 200 and 0.0 <= m["success_rate"] <= 1.0
     assert torch.jit.load(os.path.join(out, "policy.pt"))(torch.zeros(2, FlatEnv(SnakeSpec(), num_envs=1).obs_dim)).shape == (2, 12)
     capsys.readouterr()
+    assert main(["eval", "--policy", out, "--episodes", "4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stage"] == "a3c"
     assert main(["train", "a3c", "--iterations", "3", "--out", out]) == 2
     assert "--iterations: not used by a3c" in capsys.readouterr().err
     assert main(["train", "a3c", "--set", "a3c.workers=0", "--out", out]) == 2
