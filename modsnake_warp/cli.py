@@ -83,17 +83,11 @@ def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str,
     """Evaluate the deterministic policy in ``path`` on ``episodes`` held-out goals (see `modsnake eval`)."""
     from .evaluate import HELD_OUT_SEED, run_episodes
     from .policy_io import load_policy_dir
-    from .training import make_env
+    from .training import policy_env
 
     pol = load_policy_dir(path, device)
     spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
-    pol.check_fold_matches(spec)
-    local = load_policy_dir(os.path.join(path, "local"), device) if pol.stage == "global" else None
-    if pol.stage in ("global", "flat", "a3c") and spec.n != pol.spec.n:
-        raise ConfigError(f"policy {path}: SnakeSpec.n is {spec.n} here but the policy was trained for "
-                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n)")
-    env = make_env(pol.stage, spec, pol.config, episodes, device, HELD_OUT_SEED if seed is None else seed, local,
-                   held_out=True)
+    env = policy_env(pol, spec, episodes, device, HELD_OUT_SEED if seed is None else seed)
     res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
     res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)
     return res

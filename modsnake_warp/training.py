@@ -67,6 +67,23 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
     raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global', 'flat', 'a3c')")
 
 
+#: Stages whose policy acts on the whole n-fold snake: it fits only the n it was trained for.
+WHOLE_SNAKE_STAGES = ("global", "flat", "a3c")
+
+
+def policy_env(pol, spec: SnakeSpec, num_envs: int, device: str, seed: int, n_flag: str | None = None):
+    """The env a trained policy directory ``pol`` runs in on ``spec``: its stage's task without training
+    curricula, after checking that the snake fits the policy (``n_flag`` names the CLI flag that set n, if
+    any). A global directory's frozen local policy is loaded from ``DIR/local``."""
+    pol.check_fold_matches(spec)
+    if pol.stage in WHOLE_SNAKE_STAGES and spec.n != pol.spec.n:
+        prefix = f"{n_flag}: got {spec.n} -> " if n_flag else ""
+        raise ConfigError(f"{prefix}policy {pol.path}: SnakeSpec.n is {spec.n} here but the policy was trained for "
+                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n)")
+    local = load_policy_dir(os.path.join(pol.path, "local"), device) if pol.stage == "global" else None
+    return make_env(pol.stage, spec, pol.config, num_envs, device, seed, local, held_out=True)
+
+
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
                 num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
                 quiet: bool = False) -> dict:

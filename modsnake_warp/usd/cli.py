@@ -24,46 +24,37 @@ DEFAULT_SECONDS = 4.0
 def make_local_env(spec, pol, num_envs: int, device: str, seed: int):
     """Layer 1: ``num_envs`` grounded folds reaching goals (:class:`~modsnake_warp.envs.LocalReachEnv`).
 
-    ``pol`` is the loaded policy directory (its reach config is used) or None for random actions.
+    ``pol`` is the loaded policy directory or None for random actions (then the default task).
     """
     from ..envs import LocalReachEnv, ReachConfig
+    from ..training import policy_env
 
-    return LocalReachEnv(spec, pol.reach if pol is not None else ReachConfig(), num_envs, device, seed=seed)
-
-
-def make_global_env(spec, pol, num_envs: int, device: str, seed: int):
-    """Layer 2: the n-fold snake, the frozen local policy (``DIR/local``) on every fold, steered by theta
-    (:class:`~modsnake_warp.envs.ReuseEnv`), built as ``modsnake eval`` builds it."""
-    from ..policy_io import load_policy_dir
-    from ..training import make_env
-
-    if pol is None:
-        raise ConfigError("--stage: 'global' needs --policy (a global policy directory holds its frozen local "
-                          "policy); allowed with --random: ['local']")
-    if spec.n != pol.spec.n:
-        raise ConfigError(f"--folds: got {spec.n} but {pol.path} is a global policy trained for n={pol.spec.n}; "
-                          f"allowed: {pol.spec.n}")
-    local = load_policy_dir(os.path.join(pol.path, "local"), device)
-    return make_env("global", spec, pol.config, num_envs, device, seed, local)
+    if pol is not None:
+        return policy_env(pol, spec, num_envs, device, seed)
+    return LocalReachEnv(spec, ReachConfig(), num_envs, device, seed=seed)
 
 
-def make_flat_env(spec, pol, num_envs: int, device: str, seed: int):
-    """The flat baseline: one policy on all n*k joints (:class:`~modsnake_warp.envs.FlatEnv`)."""
-    from ..training import make_env
+def snake_env_factory(stage: str) -> Callable:
+    """Factory of layer 2 (the frozen local policy from ``DIR/local`` on every fold) or the flat baseline:
+    the n-fold snake, built as ``modsnake eval`` builds it."""
 
-    if pol is None:
-        raise ConfigError("--stage: 'flat' needs --policy; allowed with --random: ['local']")
-    if spec.n != pol.spec.n:
-        raise ConfigError(f"--folds: got {spec.n} but {pol.path} is a flat policy trained for n={pol.spec.n}; "
-                          f"allowed: {pol.spec.n}")
-    return make_env("flat", spec, pol.config, num_envs, device, seed)
+    def make(spec, pol, num_envs: int, device: str, seed: int):
+        from ..training import policy_env
+
+        if pol is None:
+            raise ConfigError(f"--stage: '{stage}' needs --policy (a trained {stage} policy directory); "
+                              "allowed with --random: ['local']")
+        return policy_env(pol, spec, num_envs, device, seed, n_flag="--folds")
+
+    return make
 
 
 #: Stage name -> ``factory(spec, policy_dir_or_None, num_envs, device, seed) -> env``. The env must offer
 #: ``get_observations()`` (a TensorDict with group "policy"), ``step(actions)``, ``num_envs``, ``num_actions``,
 #: ``spec`` (the simulated snake), ``sim`` (a :class:`~modsnake_warp.sim.Sim` it steps through ``sim.step``)
 #: and ``goal_world()`` [E, 3].
-ROLLOUT_ENVS: dict[str, Callable] = {"local": make_local_env, "global": make_global_env, "flat": make_flat_env}
+ROLLOUT_ENVS: dict[str, Callable] = {
+    "local": make_local_env, "global": snake_env_factory("global"), "flat": snake_env_factory("flat")}
 
 
 @dataclass
