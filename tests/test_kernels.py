@@ -1,6 +1,5 @@
 """Every kernel against the NumPy loop references in reference.py, random inputs, every device, 1e-5."""
 
-import math
 
 import newton
 import numpy as np

@@ -73,7 +73,7 @@ def test_inertia_gain_profile_scales_with_carried_inertia():
     from reference import link_mass
 
     s = SnakeSpec()
-    m, L, r = link_mass(s), s.link_length, s.link_radius
+    m, L = link_mass(s), s.link_length
     # Independent: every link beyond the joint as a point mass at its centre plus a rod of length L (the
     # capsule's own inertia differs from a rod's by terms of order r^2, below 2 % here).
     def carried(j):
