@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import torch
+import warp as wp
+from tensordict import TensorDict
 
 from ..kernels.resets import launch_reset_reach_episodes
 
@@ -27,3 +29,35 @@ def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
         action=env._action, prev_action=env._prev_action, device=s.device,
     )
     s.refresh(mask)
+
+
+class ReachEpisodes:
+    """The episode side of the reach envs' ``VecEnv`` API, shared by all of them: observations as a TensorDict,
+    fixed-length episodes judged at their last step, restart to the same goals. Subclasses own ``obs``,
+    ``dist`` [W], ``_episode``, ``_goal_world``, ``episode_length_buf``, ``max_episode_length`` and ``_reset``."""
+
+    def get_observations(self) -> TensorDict:
+        """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
+        return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
+
+    def restart(self) -> TensorDict:
+        """Every world back to episode 0 of its goal stream (the same goals as after construction)."""
+        wp.to_torch(self._episode).zero_()
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self.get_observations()
+
+    def goal_world(self) -> torch.Tensor:
+        """Goals in world coordinates [num_envs, 3]."""
+        return wp.to_torch(self._goal_world).view(self.num_envs, 3)
+
+    def _finish_step(self, reward: torch.Tensor, log: dict):
+        """Count the step, judge and restart the episodes that end, return the VecEnv step tuple."""
+        self.episode_length_buf += 1
+        done = self.episode_length_buf >= self.max_episode_length
+        log["/distance"] = self.dist.mean()
+        if bool(done.any()):
+            log["/success_rate"] = (self.dist[done] < self.cfg.success_threshold).float().mean()
+            log["/final_distance"] = self.dist[done].mean()
+            self.last_final_dist = self.dist[done].clone()
+            self._reset(done)
+        return self.get_observations(), reward, done.clone(), {"time_outs": done.clone(), "log": log}

@@ -5,7 +5,6 @@ from __future__ import annotations
 import torch
 import warp as wp
 from rsl_rl.env import VecEnv
-from tensordict import TensorDict
 
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
@@ -13,12 +12,12 @@ from ..kernels.targets import launch_apply_fold_actions
 from ..sim import Sim
 from ..spec import SnakeSpec
 from .config import ReachConfig
-from .episodes import start_episodes
+from .episodes import ReachEpisodes, start_episodes
 
 AXIS_CODE = {"x": 0, "y": 1, "z": 2}
 
 
-class LocalReachEnv(VecEnv):
+class LocalReachEnv(ReachEpisodes, VecEnv):
     """``num_envs`` grounded folds of ``spec.k`` joints, each reaching a goal drawn in its base frame.
 
     Observation group ``"policy"`` [num_envs, 3k+12] (see :mod:`modsnake_warp.kernels.observations`), all in the
@@ -69,10 +68,6 @@ class LocalReachEnv(VecEnv):
         self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ VecEnv API
-    def get_observations(self) -> TensorDict:
-        """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
-        return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
-
     def step(self, actions: torch.Tensor):
         """Apply ``actions`` [num_envs, k], advance one control step; returns (obs, rewards, dones, extras)."""
         self.raw_action.copy_(actions.view(self.num_envs, self.num_actions))
@@ -90,24 +85,8 @@ class LocalReachEnv(VecEnv):
             w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_action,
             reward=self._reward, terms=self._terms, device=self.sim.device,
         )
-        rewards = self.reward.clone()
-        self.episode_length_buf += 1
-        done = self.episode_length_buf >= self.max_episode_length
         log = {f"/reward/{name}": self.terms[:, i].mean() for i, name in enumerate(REWARD_TERMS)}
-        log["/distance"] = self.dist.mean()
-        if bool(done.any()):
-            log["/success_rate"] = (self.dist[done] < c.success_threshold).float().mean()
-            log["/final_distance"] = self.dist[done].mean()
-            self.last_final_dist = self.dist[done].clone()
-            self._reset(done)
-        extras = {"time_outs": done.clone(), "log": log}
-        return self.get_observations(), rewards, done.clone(), extras
-
-    def restart(self) -> TensorDict:
-        """Start every world over from episode 0 of its stream: the same goals as right after construction."""
-        wp.to_torch(self._episode).zero_()
-        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
-        return self.get_observations()
+        return self._finish_step(self.reward.clone(), log)
 
     # ------------------------------------------------------------------ internals
     def _observe(self) -> None:
@@ -127,7 +106,3 @@ class LocalReachEnv(VecEnv):
     def goal_in_mount(self) -> torch.Tensor:
         """Goals in the mount (fold base) frame [num_envs, 3]."""
         return self.goal
-
-    def goal_world(self) -> torch.Tensor:
-        """Goals in world coordinates [num_envs, 3] (for display and export)."""
-        return wp.to_torch(self._goal_world).view(self.num_envs, 3)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import torch
 import warp as wp
 from rsl_rl.env import VecEnv
-from tensordict import TensorDict
 
 from ..kernels.observations import (
     fold_obs_dim,
@@ -20,11 +19,11 @@ from ..sim import Sim
 from ..spec import SnakeSpec
 from ..validate import ConfigError
 from .config import ReachConfig, ReuseConfig
-from .episodes import start_episodes
+from .episodes import ReachEpisodes, start_episodes
 from .local_reach import AXIS_CODE
 
 
-class SnakeReachBase(VecEnv):
+class SnakeReachBase(ReachEpisodes, VecEnv):
     """Shared part of the n-fold reach envs: the sim, goals at reachable tips, resets, the global observation
     and the global reward (last tip to goal). Subclasses define the action and call :meth:`_control_step`."""
 
@@ -61,35 +60,9 @@ class SnakeReachBase(VecEnv):
         self.done_flags = wp.to_torch(self._done)
         self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
 
-    # ------------------------------------------------------------------ VecEnv API
-    def get_observations(self) -> TensorDict:
-        """Current global observations ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
-        return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
-
-    def restart(self) -> TensorDict:
-        """Every world back to episode 0 of its goal stream (the same goals as after construction)."""
-        wp.to_torch(self._episode).zero_()
-        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
-        return self.get_observations()
-
     def goal_in_mount(self) -> torch.Tensor:
         """Global goals in the mount (fold 0's base) frame [num_envs, 3]."""
         return wp.to_torch(self._goal_mount).view(self.num_envs, 3)
-
-    def goal_world(self) -> torch.Tensor:
-        """Global goals in world coordinates [num_envs, 3]."""
-        return wp.to_torch(self._goal_world).view(self.num_envs, 3)
-
-    def _finish_step(self, reward: torch.Tensor, log: dict):
-        self.episode_length_buf += 1
-        done = self.episode_length_buf >= self.max_episode_length
-        log["/distance"] = self.dist.mean()
-        if bool(done.any()):
-            log["/success_rate"] = (self.dist[done] < self.cfg.success_threshold).float().mean()
-            log["/final_distance"] = self.dist[done].mean()
-            self.last_final_dist = self.dist[done].clone()
-            self._reset(done)
-        return self.get_observations(), reward, done.clone(), {"time_outs": done.clone(), "log": log}
 
     # ------------------------------------------------------------------ internals
     def _observe_global(self) -> None:
