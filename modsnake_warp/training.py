@@ -261,15 +261,16 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise ConfigError(f"--out: cannot create {out} ({e.strerror})") from None
-    probe = FlatEnv(spec, reach, num_envs=1)
+    from .kernels.observations import global_obs_dim
+
+    obs_dim, act_dim = global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # FlatEnv's sizes, without building one
     say(f"[a3c] {spec.n}x{spec.k} snake, {cfg.workers} workers x {cfg.worlds_per_worker} worlds, "
         f"{cfg.total_env_steps} env steps; writing {out}")
     t0 = time.time()
-    shared, updates, steps, adam_steps = train_a3c(cfg, spec.to_dict(), reach.to_dict(), probe.obs_dim,
-                                                   probe.num_actions)
+    shared, updates, steps, adam_steps = train_a3c(cfg, spec.to_dict(), reach.to_dict(), obs_dim, act_dim)
     wall = time.time() - t0
     actor = shared.actor.eval()
-    traced = torch.jit.trace(actor, torch.zeros(1, probe.obs_dim))
+    traced = torch.jit.trace(actor, torch.zeros(1, obs_dim))
     traced.save(os.path.join(out, "policy.pt"))
     test_env = FlatEnv(spec, reach.held_out(), preset["eval_episodes"], seed=HELD_OUT_SEED)
     with torch.no_grad():
