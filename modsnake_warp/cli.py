@@ -135,6 +135,44 @@ def cmd_pipeline(args) -> int:
     return 0
 
 
+def _step_count(flag):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7") from None
+        if not value.is_integer() or value < 1:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7")
+        return int(value)
+
+    return parse
+
+
+def cmd_compare(args) -> int:
+    from .compare import CompareConfig, compare, report, run_one
+
+    device = _setup_runtime(args.device)
+    kw = {"budget": args.budget, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
+          "seeds": args.seeds, "methods": args.methods, "local_iterations": args.local_iterations,
+          "quick": args.quick}
+    cfg = CompareConfig(**{k: v for k, v in kw.items() if v is not None})
+    if args.only:  # one run of a parallel comparison (a child process)
+        method, _, seed = args.only.partition(":")
+        run_one(args.out, cfg, method, int(seed), device, lambda *a: print(*a, flush=True))
+        return 0
+    say = lambda *a: print(*a, flush=True)  # noqa: E731
+    if args.report_only:
+        report(args.out, cfg, say)
+        return 0
+
+    def argv_of(method, seed):
+        child = [sys.executable, "-m", "modsnake_warp.cli", *args.argv]
+        return [*child, "--only", f"{method}:{seed}", "--jobs", "1"]
+
+    compare(args.out, cfg, device, args.jobs, argv_of, say)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -172,6 +210,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="evaluate on a changed snake, e.g. spec.link_length=0.12 (refused if the folds differ)")
     ev.set_defaults(func=cmd_eval)
 
+    cp = sub.add_parser("compare", help="reuse vs flat PPO vs A3C under one env-step budget, over seeds: "
+                                        "CSV, steps-to-90%% table and two figures")
+    cp.add_argument("--out", default="runs/compare", help="output directory (default runs/compare)")
+    cp.add_argument("--budget", type=_step_count("--budget"), default=None,
+                    help="env control steps per method and seed, layer 1 included for reuse (default 1e7)")
+    cp.add_argument("--eval-every", type=_step_count("--eval-every"), default=None,
+                    help="held-out evaluation interval in env steps (default 1e6)")
+    cp.add_argument("--eval-episodes", type=_positive_int("--eval-episodes"), default=None,
+                    help="held-out goals per evaluation (default 500)")
+    cp.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")
+    cp.add_argument("--methods", nargs="+", default=None, help="any of reuse flat a3c (default all three)")
+    cp.add_argument("--local-iterations", type=_positive_int("--local-iterations"), default=None,
+                    help="layer-1 PPO iterations of the reuse method (default: the local preset's)")
+    cp.add_argument("--jobs", type=_positive_int("--jobs"), default=1,
+                    help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
+    cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")
+    cp.add_argument("--quick", action="store_true", help="tiny worlds and networks: a smoke test")
+    cp.add_argument("--report-only", action="store_true", help="only rebuild the CSV, table and figures")
+    cp.add_argument("--only", default=None, help=argparse.SUPPRESS)  # METHOD:SEED, one child run
+    cp.set_defaults(func=cmd_compare)
+
     from .usd.cli import add_usd_commands
 
     add_usd_commands(sub)
@@ -181,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point of the `modsnake` console script."""
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # a parallel comparison hands it to its children
     try:
         return args.func(args)
     except (ConfigError, ValueError) as e:

@@ -86,9 +86,13 @@ def policy_env(pol, spec: SnakeSpec, num_envs: int, device: str, seed: int, n_fl
 
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
                 num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
-                quiet: bool = False) -> dict:
+                quiet: bool = False, curve=None) -> dict:
     """Train ``stage`` ("local": layer 1; "global": layer 2 over the frozen policy in ``local_dir``) into
-    ``out``; returns the metrics also written to ``out/metrics.json``."""
+    ``out``; returns the metrics also written to ``out/metrics.json``.
+
+    With a :class:`~modsnake_warp.curves.Curve`, the policy is also judged on held-out goals at the curve's
+    env-step intervals (on this stage's own task unless the curve brings its own ``evaluate``); its points and
+    reward trend go into the metrics as ``curve`` and ``reward_trend``."""
     from modsnake_warp.train.ppo import PPOTrainer
 
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
@@ -156,6 +160,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
 
     def on_iteration(tr, info):
         it = info["iteration"]
+        if curve is not None:
+            curve.after_iteration(tr.policy(), info, last=it == end_it)
         held = ""
         if (eval_every and it % eval_every == 0) or it == end_it:
             held = f"  validation {100 * evaluate(tr)['success_rate']:5.1f}%"
@@ -171,6 +177,11 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
             say(f"{tag} it {it:4d}/{end_it}  steps {_fmt_steps(info['env_steps']):>6}  train-success {train}"
                 f"{held}  reward {info['mean_reward']:+.3f}  {rate / 1e3:.1f}k steps/s  ETA {_fmt_time(eta)}")
 
+    if curve is not None:
+        if curve.evaluate is None:
+            curve_env = make_env(stage, spec, config, curve.episodes, device, HELD_OUT_SEED, local, held_out=True)
+            curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
+        curve.start(trainer.policy(), trainer.state.wall_s)
     wall0 = trainer.state.wall_s
     try:
         trainer.learn(preset["iterations"], on_iteration)
@@ -210,6 +221,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     }
     if stage == "global":
         metrics["local_env_steps"] = config["local_steps"]
+    if curve is not None:
+        metrics["curve"], metrics["reward_trend"] = curve.points, curve.rewards
     write_json(os.path.join(out, "metrics.json"), metrics)
     say(f"{tag} done: held-out success {100 * final['success_rate']:.1f}% (policy of iteration {selected}) "
         f"(median final distance {1e3 * final['median_final_distance_m']:.1f} mm) after "
@@ -239,12 +252,17 @@ def train_global(out: str, local_dir: str, **kwargs) -> dict:
 
 
 def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
-                    quiet: bool = False) -> dict:
+                    quiet: bool = False, curve=None) -> dict:
     """Train the A3C baseline (asynchronous workers on CPU) into ``out``: TorchScript actor, spec, config,
-    metrics with the held-out success of the deterministic actor."""
+    metrics with the held-out success of the deterministic actor.
+
+    With a :class:`~modsnake_warp.curves.Curve`, the shared actor is copied at the curve's env-step intervals
+    while the workers run and each copy is judged on held-out goals afterwards (judging it during the run would
+    take the workers' cores)."""
+    import copy
     import dataclasses
 
-    from modsnake_warp.train.a3c import A3CConfig, train_a3c
+    from modsnake_warp.train.a3c import A3CConfig, ActorCritic, train_a3c
     from modsnake_warp.train.presets import load_preset, merge
     from modsnake_warp.validate import from_dict as build
 
@@ -267,9 +285,37 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
     say(f"[a3c] {spec.n}x{spec.k} snake, {cfg.workers} workers x {cfg.worlds_per_worker} worlds, "
         f"{cfg.total_env_steps} env steps; writing {out}")
     t0 = time.time()
-    shared, updates, steps, adam_steps = train_a3c(cfg, spec.to_dict(), reach.to_dict(), obs_dim, act_dim)
+    snapshots = []  # (env steps, wall s, actor state)
+    progress = {"next_line": 0}
+
+    def on_progress(model, env_steps, mean_reward):
+        if curve is not None:
+            if env_steps == 0 or curve.due(env_steps):
+                snapshots.append((env_steps, time.time() - t0, copy.deepcopy(model.actor.state_dict())))
+                curve.mark(env_steps)
+            curve.add_reward(env_steps, mean_reward)
+        if env_steps >= progress["next_line"]:
+            progress["next_line"] += max(cfg.total_env_steps // 20, 1)
+            rate = env_steps / max(time.time() - t0, 1e-9)
+            rew = "" if mean_reward is None else f"  reward {mean_reward:+.3f}"
+            say(f"[a3c] steps {_fmt_steps(env_steps):>6}/{_fmt_steps(cfg.total_env_steps)}{rew}  "
+                f"{rate / 1e3:.1f}k steps/s")
+
+    shared, updates, steps, adam_steps = train_a3c(cfg, spec.to_dict(), reach.to_dict(), obs_dim, act_dim,
+                                                   on_progress=on_progress)
     wall = time.time() - t0
     actor = shared.actor.eval()
+    if curve is not None:
+        snapshots.append((steps, wall, copy.deepcopy(actor.state_dict())))
+        judge = ActorCritic(obs_dim, act_dim, cfg.hidden, cfg.init_std).actor.eval()
+        curve_env = FlatEnv(spec, reach.held_out(), curve.episodes, seed=HELD_OUT_SEED)
+        for env_steps, at, state in snapshots:
+            judge.load_state_dict(state)
+            with torch.no_grad():
+                res = run_episodes(curve_env, lambda obs: judge(obs["policy"]))
+            curve.record(env_steps, res, at)
+        rates = " ".join(f"{100 * p['success_rate']:.0f}%" for p in curve.points)
+        say(f"[a3c] judged {len(snapshots)} snapshots on {curve.episodes} held-out goals: {rates}")
     traced = torch.jit.trace(actor, torch.zeros(1, obs_dim))
     traced.save(os.path.join(out, "policy.pt"))
     test_env = FlatEnv(spec, reach.held_out(), preset["eval_episodes"], seed=HELD_OUT_SEED)
@@ -283,6 +329,8 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
                "mean_final_distance_m": final["mean_final_distance_m"], "eval_episodes": final["episodes"],
                "env_steps": steps, "train_wall_s": round(wall, 2), "updates_per_worker": updates,
                "shared_adam_steps": adam_steps, "seed": preset["seed"]}
+    if curve is not None:
+        metrics["curve"], metrics["reward_trend"] = curve.points, curve.rewards
     write_json(os.path.join(out, "metrics.json"), metrics)
     say(f"[a3c] done: held-out success {100 * final['success_rate']:.1f}% after {_fmt_steps(steps)} steps, "
         f"{_fmt_time(wall)}; updates per worker {updates}; policy in {out}/policy.pt")

@@ -10,6 +10,7 @@ counter; every worker stops when the budget is spent.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import torch
@@ -49,6 +50,34 @@ class A3CConfig:
         v.non_negative("A3CConfig.value_coef", self.value_coef)
 
 
+class RunningNorm(nn.Module):
+    """Observation normaliser: (x - mean) / std from running statistics over every observation the workers saw.
+
+    Its buffers live in the shared model's memory and each worker merges its batches into them without a lock
+    (Hogwild, as the parameters); a lost merge only forgets a batch. Traced into the exported actor."""
+
+    def __init__(self, dim: int, clip: float = 5.0):
+        super().__init__()
+        self.clip = clip
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        """Merge a batch ``x`` [B, dim] into the running mean and variance (Chan et al.'s parallel formula)."""
+        n, total = float(x.shape[0]), float(self.count) + x.shape[0]
+        delta = x.mean(0) - self.mean
+        m2 = self.var * float(self.count) + x.var(0, unbiased=False) * n + delta.pow(2) * float(self.count) * n / total
+        self.mean += delta * (n / total)
+        self.var.copy_(m2 / total)
+        self.count.fill_(total)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [B, dim] -> normalised and clipped [B, dim]."""
+        return ((x - self.mean) / (self.var + 1e-8).sqrt()).clamp(-self.clip, self.clip)
+
+
 def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
     layers, last = [], inp
     for h in hidden:
@@ -58,12 +87,14 @@ def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
 
 
 class ActorCritic(nn.Module):
-    """Gaussian actor (state-independent std) and value critic; observations scaled by fixed running stats."""
+    """Gaussian actor (state-independent std) and value critic, both behind one running observation normaliser
+    (as rsl-rl's PPO presets normalise theirs)."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden=(256, 256), init_std: float = 0.5):
         super().__init__()
-        self.actor = _mlp(obs_dim, hidden, act_dim)
-        self.critic = _mlp(obs_dim, hidden, 1)
+        self.obs_norm = RunningNorm(obs_dim)
+        self.actor = nn.Sequential(self.obs_norm, _mlp(obs_dim, hidden, act_dim))
+        self.critic = nn.Sequential(self.obs_norm, _mlp(obs_dim, hidden, 1))
         self.log_std = nn.Parameter(torch.full((act_dim,), math.log(init_std)))
 
     def forward(self, obs: torch.Tensor):
@@ -101,9 +132,10 @@ def n_step_targets(rewards, values, dones, last_value, gamma: float) -> torch.Te
     return out
 
 
-def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updates, ready, cfg: A3CConfig,
-           spec_dict: dict, reach_dict: dict) -> None:
-    """One asynchronous worker: its own FlatEnv, its own model copy, gradients into ``shared``."""
+def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updates, ready, reward_sum,
+           cfg: A3CConfig, spec_dict: dict, reach_dict: dict) -> None:
+    """One asynchronous worker: its own FlatEnv, its own model copy, gradients into ``shared``; adds its rewards
+    into ``reward_sum`` (the reward trend) and its env steps into ``counter``."""
     import warp as wp
 
     wp.config.quiet = True
@@ -122,6 +154,7 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
         local.load_state_dict(shared.state_dict())
         logps, values, rewards, dones, entropies = [], [], [], [], []
         for _ in range(cfg.n_steps):
+            shared.obs_norm.update(obs)
             dist, value = local(obs)
             action = dist.sample()
             obs, rew, done, _ = env.step(action.detach())
@@ -144,14 +177,21 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
         for lp, sp in zip(local.parameters(), shared.parameters()):
             sp.grad = lp.grad.clone()  # Hogwild: no lock around the shared step
         optimizer.step()
+        with reward_sum.get_lock():
+            reward_sum.value += float(torch.stack(rewards).sum())
         with counter.get_lock():
             counter.value += cfg.worlds_per_worker * cfg.n_steps
         updates[rank] += 1
 
 
-def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, act_dim: int):
+def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, act_dim: int, on_progress=None,
+              poll_s: float = 0.25):
     """Run ``cfg.workers`` asynchronous workers until ``cfg.total_env_steps``; returns (shared model, updates per
-    worker, env steps done, the shared Adam's step count)."""
+    worker, env steps done, the shared Adam's step count).
+
+    While they run, ``on_progress(shared, env_steps, mean_reward)`` is called in this process every ``poll_s``
+    seconds (and once at the start with no reward): ``mean_reward`` is the mean per-step reward of the steps
+    since the previous call, None if there were none."""
     torch.manual_seed(cfg.seed)
     shared = ActorCritic(obs_dim, act_dim, cfg.hidden, cfg.init_std)
     shared.share_memory()
@@ -160,10 +200,21 @@ def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, a
     counter = ctx.Value("l", 0)
     updates = ctx.Array("l", cfg.workers)
     ready = ctx.Barrier(cfg.workers)
-    procs = [ctx.Process(target=worker, args=(r, shared, optimizer, counter, updates, ready, cfg, spec_dict, reach_dict))
+    reward_sum = ctx.Value("d", 0.0)
+    procs = [ctx.Process(target=worker, args=(r, shared, optimizer, counter, updates, ready, reward_sum, cfg,
+                                               spec_dict, reach_dict))
              for r in range(cfg.workers)]
     for p in procs:
         p.start()
+    if on_progress is not None:
+        on_progress(shared, 0, None)
+        last_steps, last_sum = 0, 0.0
+        while any(p.is_alive() for p in procs):
+            time.sleep(poll_s)
+            steps, total = counter.value, reward_sum.value
+            if steps > last_steps:
+                on_progress(shared, steps, (total - last_sum) / (steps - last_steps))
+                last_steps, last_sum = steps, total
     for p in procs:
         p.join()
     bad = [p.exitcode for p in procs if p.exitcode != 0]

@@ -14,6 +14,10 @@ from rsl_rl.runners import OnPolicyRunner
 
 from modsnake_warp.validate import ConfigError
 
+#: Reward terms every reach env logs for its task (last tip to goal): their sum is the reward trend the methods
+#: are compared by. The action-rate term is left out: it penalises theta for reuse and joint targets for flat.
+TASK_REWARD_KEYS = ("/reward/distance", "/reward/proximity", "/reward/progress")
+
 
 @dataclass
 class TrainState:
@@ -76,14 +80,15 @@ class PPOTrainer:
     # ------------------------------------------------------------------ training
     def learn(self, iterations: int, on_iteration=None) -> TrainState:
         """Run ``iterations`` PPO iterations. ``on_iteration(trainer, info)`` is called after each one with
-        ``info = {"iteration", "env_steps", "wall_s", "train_success", "mean_reward", "collect_s", "learn_s"}``."""
+        ``info = {"iteration", "env_steps", "wall_s", "train_success", "mean_reward", "task_reward", "collect_s",
+        "learn_s"}`` (``task_reward``: the mean per-step sum of the task's reward terms, see TASK_REWARD_KEYS)."""
         runner, alg, env = self.runner, self.alg, self.env
         obs = env.get_observations().to(runner.device)
         alg.train_mode()
         runner.logger.init_logging_writer()
         for _ in range(iterations):
             t0 = time.time()
-            successes, rewards = [], []
+            successes, rewards, task_rewards = [], [], []
             with torch.inference_mode():
                 for _ in range(runner.cfg["num_steps_per_env"]):
                     actions = alg.act(obs)
@@ -92,6 +97,9 @@ class PPOTrainer:
                     alg.process_env_step(obs, rew, dones, extras)
                     runner.logger.process_env_step(rew, dones, extras, None)
                     rewards.append(rew.mean())
+                    task = [v for key, v in extras["log"].items() if key in TASK_REWARD_KEYS]
+                    if task:
+                        task_rewards.append(torch.stack([torch.as_tensor(v, dtype=torch.float32) for v in task]).sum())
                     if "/success_rate" in extras["log"]:
                         successes.append(float(extras["log"]["/success_rate"]))
                 t1 = time.time()
@@ -113,6 +121,7 @@ class PPOTrainer:
                     "iteration": st.iteration, "env_steps": st.env_steps, "wall_s": st.wall_s,
                     "train_success": sum(successes) / len(successes) if successes else None,
                     "mean_reward": float(torch.stack(rewards).mean()), "collect_s": t1 - t0, "learn_s": t2 - t1,
+                    "task_reward": float(torch.stack(task_rewards).mean()) if task_rewards else None,
                 })
         runner.logger.stop_logging_writer() if runner.logger.writer is not None else None
         return self.state

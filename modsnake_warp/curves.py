@@ -1,0 +1,55 @@
+"""Learning curves: held-out success at fixed environment-step intervals while a method trains, and the trend
+of its task reward (what `modsnake compare` plots)."""
+
+from __future__ import annotations
+
+
+class Curve:
+    """Records a method's held-out success every ``every`` env steps and, with ``rewards``, its task reward.
+
+    Steps are the method's total env steps: ``offset`` is added to the stage's own count (layer 2 of the reuse
+    method starts at layer 1's steps). ``evaluate(policy) -> run_episodes result`` judges one policy on the
+    held-out goals; a training stage that gets a Curve without one binds its own held-out env.
+    """
+
+    def __init__(self, every: int, episodes: int, *, offset: int = 0, rewards: bool = True, phase: str = "",
+                 evaluate=None):
+        if every < 1:
+            raise ValueError(f"Curve.every: got {every}, allowed: an integer >= 1")
+        self.every, self.episodes, self.offset = int(every), int(episodes), int(offset)
+        self.record_rewards, self.phase, self.evaluate = rewards, phase, evaluate
+        self.points: list[dict] = []  # {"env_steps", "success_rate", "mean_final_distance_m", "train_wall_s", "phase"}
+        self.rewards: list[dict] = []  # {"env_steps", "task_reward"}
+        self._next = (self.offset // self.every + 1) * self.every
+
+    def due(self, stage_steps: int) -> bool:
+        """Whether a held-out evaluation is due after ``stage_steps`` steps of this stage."""
+        return self.offset + stage_steps >= self._next
+
+    def record(self, stage_steps: int, result: dict, wall_s: float) -> None:
+        """Store one evaluation ``result`` (of :func:`~modsnake_warp.evaluate.run_episodes`) and move the mark on."""
+        steps = self.offset + int(stage_steps)
+        self.points.append({"env_steps": steps, "success_rate": result["success_rate"],
+                            "mean_final_distance_m": result["mean_final_distance_m"],
+                            "train_wall_s": round(float(wall_s), 2), "phase": self.phase})
+        self.mark(stage_steps)
+
+    def mark(self, stage_steps: int) -> None:
+        """The next evaluation is due at the first multiple of ``every`` past ``offset + stage_steps``."""
+        self._next = ((self.offset + int(stage_steps)) // self.every + 1) * self.every
+
+    def add_reward(self, stage_steps: int, task_reward) -> None:
+        """Store the mean per-step task reward of the steps up to ``stage_steps`` (None is ignored)."""
+        if self.record_rewards and task_reward is not None:
+            self.rewards.append({"env_steps": self.offset + int(stage_steps), "task_reward": float(task_reward)})
+
+    # ------------------------------------------------------------------ PPO stages
+    def start(self, policy, wall_s: float = 0.0) -> None:
+        """The point before training (step ``offset``)."""
+        self.record(0, self.evaluate(policy), wall_s)
+
+    def after_iteration(self, policy, info: dict, last: bool = False) -> None:
+        """Called by a PPO stage after each iteration with its ``info``; evaluates when due (and at the ``last``)."""
+        self.add_reward(info["env_steps"], info.get("task_reward"))
+        if self.due(info["env_steps"]) or (last and self.points[-1]["env_steps"] < self.offset + info["env_steps"]):
+            self.record(info["env_steps"], self.evaluate(policy), info["wall_s"])

@@ -1,0 +1,80 @@
+"""The comparison's two figures: success rate against env steps (the paper's Figure 4) and the task-reward
+trend (its Figure 3), each a mean line with a min-max band over seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+COLORS = {"reuse": "tab:blue", "flat": "tab:orange", "a3c": "tab:green"}
+LABELS = {"reuse": "policy reuse (layer 1 + layer 2)", "flat": "flat PPO (DPPO)", "a3c": "A3C"}
+
+
+def _band(series):
+    """[(x, y), ...] per seed -> common x, mean, min, max (each seed interpolated onto the union of the x's,
+    never extrapolated past its own last point)."""
+    xs = np.unique(np.concatenate([np.asarray(x, float) for x, _ in series]))
+    last = min(float(np.max(x)) for x, _ in series)
+    xs = xs[xs <= last]
+    ys = np.stack([np.interp(xs, np.asarray(x, float), np.asarray(y, float)) for x, y in series])
+    return xs, ys.mean(0), ys.min(0), ys.max(0)
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt, *plt.subplots(figsize=(7.5, 4.5), dpi=120)
+
+
+def _finish(plt, fig, ax, path, title, ylabel):
+    ax.set_xlabel("environment control steps (all worlds)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    tmp = f"{path}.tmp.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    import os
+
+    os.replace(tmp, path)
+
+
+def plot_success(path: str, runs: dict, cfg, target: float) -> None:
+    """Held-out success vs env steps per method; the reuse method's layer-1 part (theta = 0 probe) dashed."""
+    plt, fig, ax = _figure()
+    for m in cfg.methods:
+        pts = [runs[(m, s)]["points"] for s in cfg.seeds]
+        xs, mean, lo, hi = _band([([p["env_steps"] for p in q], [p["success_rate"] for p in q]) for q in pts])
+        color = COLORS.get(m)
+        if m == "reuse":
+            split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
+            one = xs <= split
+            ax.plot(xs[one], 100 * mean[one], "--", color=color, label="reuse, layer 1 training (stack at theta = 0)")
+            ax.plot(xs[~one | (xs == split)], 100 * mean[~one | (xs == split)], color=color, label=LABELS[m])
+            ax.axvline(split, color=color, alpha=0.3, lw=1)
+        else:
+            ax.plot(xs, 100 * mean, color=color, label=LABELS.get(m, m))
+        ax.fill_between(xs, 100 * lo, 100 * hi, color=color, alpha=0.2)
+    ax.axhline(100 * target, color="k", lw=0.8, ls=":", label=f"{100 * target:.0f} % target")
+    ax.set_ylim(-2, 102)
+    _finish(plt, fig, ax, path, f"{cfg.eval_episodes} held-out goals, {len(cfg.seeds)} seeds (band: min-max)",
+            "success rate [%]")
+
+
+def plot_rewards(path: str, runs: dict, cfg) -> None:
+    """Mean per-step task reward (last tip to goal) vs env steps per method."""
+    plt, fig, ax = _figure()
+    for m in cfg.methods:
+        series = [([r["env_steps"] for r in runs[(m, s)]["rewards"]], [r["task_reward"] for r in runs[(m, s)]["rewards"]])
+                  for s in cfg.seeds]
+        if not all(len(x) for x, _ in series):
+            continue
+        xs, mean, lo, hi = _band(series)
+        ax.plot(xs, mean, color=COLORS.get(m), label=LABELS.get(m, m) + (" (layer 2)" if m == "reuse" else ""))
+        ax.fill_between(xs, lo, hi, color=COLORS.get(m), alpha=0.2)
+    _finish(plt, fig, ax, path, "training reward of the global task (distance + proximity + progress terms)",
+            "mean reward per control step")
