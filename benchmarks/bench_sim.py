@@ -39,8 +39,8 @@ import time
 
 import numpy as np
 
-PHYS_PER_CONTROL = 4  # plain-MuJoCo physics steps per control step (Newton's SolverMuJoCo default substeps)
-CHUNK = 10  # control steps per mujoco.rollout call
+from modsnake_warp.bench.mujoco_ref import CHUNK, PHYS_PER_CONTROL, snake_mjcf
+
 WARMUP = 5  # untimed control steps (or rollout calls) before every measurement
 PROBE = 3  # steps timed to choose the measured count
 SEED = 0
@@ -90,37 +90,6 @@ def bench_newton(spec, solver: str, worlds: int, targets: np.ndarray, seconds: f
 
 
 # ---------------------------------------------------------------------------------------------- plain MuJoCo
-def snake_mjcf(spec) -> str:
-    """MJCF of the spec's chain for plain MuJoCo (see the module docstring for what is matched)."""
-    L, r = spec.link_length, spec.link_radius
-    px, py, pz, qx, qy, qz, qw = spec.base_pose
-    dt = spec.control_dt / PHYS_PER_CONTROL
-    gravity = "0 0 -9.81" if spec.gravity else "0 0 0"
-    gravcomp = 1 if spec.gravity and spec.gravity_compensation else 0
-    axis = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
-    bodies, actuators = [], []
-    for j in range(spec.dof):
-        name = f"fold{j // spec.k}_joint{j % spec.k}"
-        frame = f'pos="{px} {py} {pz}" quat="{qw} {qx} {qy} {qz}"' if j == 0 else f'pos="{L} 0 0"'
-        bodies.append(
-            f'<body name="link{j}" {frame} gravcomp="{gravcomp}">'
-            f'<joint name="{name}" type="hinge" axis="{axis[spec.axis_of(j % spec.k)]}" limited="true" '
-            f'range="{spec.limit_lower} {spec.limit_upper}" armature="{spec.armature}"/>'
-            f'<geom type="capsule" fromto="0 0 0 {L} 0 0" size="{r}" density="{spec.link_density}" '
-            'contype="0" conaffinity="0"/>'
-        )
-        actuators.append(
-            f'<position joint="{name}" kp="{spec.target_ke}" kv="{spec.target_kd}" ctrllimited="true" '
-            f'ctrlrange="{spec.target_low} {spec.target_high}"/>'
-        )
-    return (
-        '<mujoco model="snake"><compiler angle="radian" autolimits="true"/>'
-        f'<option timestep="{dt}" gravity="{gravity}" integrator="implicitfast"><flag contact="disable"/></option>'
-        f"<worldbody>{''.join(bodies)}{'</body>' * spec.dof}</worldbody>"
-        f"<actuator>{''.join(actuators)}</actuator></mujoco>"
-    )
-
-
 def bench_plain_mujoco(spec, worlds: int, targets: np.ndarray, seconds: float) -> dict:
     """Env control steps/s of plain MuJoCo: ``rollout`` on 2 threads and a 1-thread ``mj_step`` loop."""
     import mujoco

@@ -231,9 +231,11 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--only", default=None, help=argparse.SUPPRESS)  # METHOD:SEED, one child run
     cp.set_defaults(func=cmd_compare)
 
+    from .bench.cli import add_bench_command
     from .usd.cli import add_usd_commands
 
     add_usd_commands(sub)
+    add_bench_command(sub)
     return p
 
 

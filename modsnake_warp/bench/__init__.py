@@ -1,0 +1,2 @@
+"""`modsnake bench`: env and training throughput, the fold kernels against torch, plain MuJoCo as the CPU
+reference, and a profile of one env step."""

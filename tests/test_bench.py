@@ -1,0 +1,87 @@
+"""`modsnake bench`: the torch reference computes what the fold kernels compute, and the command reports
+every part it promises (rates, ratios to plain MuJoCo, a profile that adds up)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from modsnake_warp import SnakeSpec
+from modsnake_warp.bench.fold_torch import fold_observations_torch, quat_rotate
+from modsnake_warp.cli import main
+
+
+def test_quat_rotate_matches_rotation_matrix():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = rng.normal(size=(5, 3))
+    x, y, z, w = q.T
+    R = np.stack([  # xyzw quaternion -> rotation matrix, written out
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+    np.testing.assert_allclose(quat_rotate(torch.tensor(q), torch.tensor(v)).numpy(), np.einsum("bij,bj->bi", R, v),
+                               atol=1e-12)
+
+
+def test_torch_fold_observations_equal_the_kernels(device):
+    from modsnake_warp.envs import LocalReachEnv  # noqa: F401  (imports the env kernels' module chain)
+    from modsnake_warp.kernels.observations import fold_obs_dim, launch_compute_fold_observations
+    from modsnake_warp.sim import Sim
+
+    spec = SnakeSpec(n=3, k=4)
+    W = 5
+    sim = Sim(spec, W, device)
+    g = torch.Generator().manual_seed(0)
+    sim.command.copy_((2 * torch.rand(W, spec.dof, generator=g) - 1).to(sim.command))
+    for _ in range(15):
+        sim.step()
+    goal = (torch.rand(W, 3, 3, generator=g) - 0.5).to(sim.joint_q.device)
+    action = (torch.rand(W * spec.dof, generator=g) - 0.5).to(sim.joint_q.device)
+    obs = wp.zeros((W * 3, fold_obs_dim(4)), dtype=float, device=sim.device)
+    tip = wp.zeros((W, 3), dtype=wp.vec3, device=sim.device)
+    dist = wp.zeros((W, 3), dtype=float, device=sim.device)
+    s = sim.state_0
+    launch_compute_fold_observations(
+        fold_base=sim._fold_base, fold_tip=sim._fold_tip, joint_q=s.joint_q, joint_qd=s.joint_qd,
+        goal_in_base=wp.from_torch(goal.contiguous(), dtype=wp.vec3), action=wp.from_torch(action), k=4,
+        qd_scale=0.1, err_scale=0.03, obs=obs, tip_in_base=tip, dist=dist, device=sim.device)
+    mount = wp.to_torch(sim.model.joint_X_p).view(W, spec.dof, 7)[:, 0]
+    got, got_dist = fold_observations_torch(wp.to_torch(s.body_q), mount, wp.to_torch(s.joint_q),
+                                            wp.to_torch(s.joint_qd), goal, action, 3, 4, spec.link_length, 0.1, 0.03)
+    np.testing.assert_allclose(got.cpu().numpy(), wp.to_torch(obs).cpu().numpy(), atol=2e-5)
+    np.testing.assert_allclose(got_dist.cpu().numpy(), wp.to_torch(dist).cpu().numpy(), atol=2e-5)
+
+
+def test_bench_reports_rates_ratios_and_a_profile_that_adds_up(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    argv = ["bench", "--worlds", "4", "--seconds", "0.05", "--solvers", "featherstone", "--no-training",
+            "--json", "--out", str(out)]
+    assert main(argv) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert json.load(open(out)) == res
+    rows = {r["kind"]: r for r in res["env"]}
+    assert set(rows) == {"sim", "local", "reuse", "flat"}
+    assert all(r["control_steps_per_s"] > 0 for r in rows.values())
+    plain = res["plain_mujoco"]["rollout"]["4"]
+    assert plain > 0
+    for kind in ("sim", "reuse", "flat"):
+        assert rows[kind]["over_plain_mujoco"] == pytest.approx(rows[kind]["control_steps_per_s"] / plain)
+    assert "over_plain_mujoco" not in rows["local"]  # one fold is not the chain MuJoCo steps
+    assert res["fold_kernels"]["max_abs_diff"] < 1e-4 and res["fold_kernels"]["kernel_us"] > 0
+    for p in res["profile"]:
+        assert sum(p["fraction"].values()) == pytest.approx(1.0, abs=1e-6)
+        assert p["launches_per_env_step"]["capture_launch"] == p["control_steps_per_env_step"]  # one graph each
+        assert sum(p["physics_launches_per_control_step_uncaptured"].values()) > 10
+    reuse = next(p for p in res["profile"] if p["env"] == "ReuseEnv")
+    assert reuse["ms_per_env_step"]["local policy (torch)"] > 0
+
+
+def test_bench_rejects_bad_flags(capsys):
+    assert main(["bench", "--envs", "sim", "walk"]) == 2
+    assert "--envs: got ['walk'], allowed: any of ['sim', 'local', 'reuse', 'flat']" in capsys.readouterr().err
+    assert main(["bench", "--seconds", "0"]) == 2
+    assert "--seconds: got 0.0, allowed: > 0" in capsys.readouterr().err
