@@ -160,14 +160,16 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
     if os.path.isfile(path):
         with open(path) as f:
             done = json.load(f)
-        if done.get("budget") == cfg.budget and done.get("eval_every") == cfg.eval_every:
+        same = all(done.get(k) == getattr(cfg, k) for k in ("budget", "eval_every", "eval_episodes", "quick"))
+        if same and (method != "reuse" or done.get("local_iterations") == cfg.local_iterations):
             say(f"[compare] {method} seed {seed}: done before, reading {path}")
             return done
     os.makedirs(where, exist_ok=True)
     t0 = time.time()
     res = RUNNERS[method](where, cfg, seed, device, say)
-    res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every,
-               eval_episodes=cfg.eval_episodes, total_wall_s=round(time.time() - t0, 1), device=device)
+    res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
+               eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations,
+               total_wall_s=round(time.time() - t0, 1), device=device)
     write_json(path, res)
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
         f"{res['env_steps'] / 1e6:.2f}M steps ({res['total_wall_s']:.0f} s)")

@@ -53,8 +53,20 @@ def stage_spec(stage: str, preset: dict) -> SnakeSpec:
 
 
 def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: str, seed: int, local=None,
-             held_out: bool = False):
-    """The training (or, with ``held_out``, evaluation: no curricula) env of ``stage`` from its resolved config."""
+             held_out: bool = False, processes: int = 1):
+    """The training (or, with ``held_out``, evaluation: no curricula) env of ``stage`` from its resolved config;
+    with ``processes`` > 1 its worlds are split over that many CPU worker processes (a ProcessVecEnv)."""
+    if processes > 1:
+        from .envs.multiproc import EnvFactory, ProcessVecEnv
+
+        if device != "cpu":
+            raise ConfigError(f"preset.processes: got {processes} on {device}, allowed: 1 off the CPU (one process "
+                              "drives a GPU)")
+        if local is not None and not os.path.isdir(getattr(local, "path", "")):
+            raise ConfigError("preset.processes: the worker processes load the local policy from its directory; "
+                              "allowed: 1 for a local policy that has none")
+        factory = EnvFactory(stage, spec.to_dict(), config, seed, local_dir=local.path if local is not None else None)
+        return ProcessVecEnv(factory, num_envs, processes)
     reach = ReachConfig.from_dict(config["reach"])
     if held_out:
         reach = reach.held_out()
@@ -120,7 +132,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
-    env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local)
+    env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local,
+                   processes=preset["processes"])
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local, held_out=True)
     trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb"), device=device)
     if resume:
@@ -137,7 +150,9 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     write_json(os.path.join(out, "config.json"), config)
     what = {"local": f"k={spec.k} fold", "global": f"{spec.n}x{spec.k} snake over the frozen local policy",
             "flat": f"{spec.n}x{spec.k} snake, one flat policy on all {spec.dof} joints"}[stage]
-    say(f"{tag} {what}, {preset['num_envs']} worlds on {device} ({env.sim.solver_name}), {preset['iterations']} "
+    procs = f" in {preset['processes']} processes" if preset["processes"] > 1 else ""
+    solver = getattr(env, "solver_name", None) or env.sim.solver_name
+    say(f"{tag} {what}, {preset['num_envs']} worlds{procs} on {device} ({solver}), {preset['iterations']} "
         f"iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} validation goals while training, "
         f"{preset['eval_episodes']} held-out at the end; writing {out}")
 
@@ -190,6 +205,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         say(f"{tag} interrupted at iteration {trainer.state.iteration}; checkpoint saved to {ckpt} (--resume)")
         sys.exit(130)
     trainer.save(ckpt)
+    if hasattr(env, "close"):
+        env.close()  # worker processes of a ProcessVecEnv
     st = trainer.state
     selected = st.iteration
     if preset["keep_best"] and os.path.isfile(best_ckpt) and st.history:

@@ -2,6 +2,7 @@
 
 PRESET = {
     "num_envs": 256,  # parallel worlds (each an n-fold snake)
+    "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
     "iterations": 300,  # PPO iterations
     "seed": 0,
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)

@@ -44,6 +44,10 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
 def check_counts(preset: dict) -> None:
     """The counts a run needs must be positive."""
     int_at_least("preset.num_envs", preset["num_envs"], 1)
+    int_at_least("preset.processes", preset["processes"], 1)
+    if preset["processes"] > preset["num_envs"]:
+        raise ConfigError(f"preset.processes: got {preset['processes']}, allowed: 1..{preset['num_envs']} "
+                          "(preset.num_envs)")
     int_at_least("preset.iterations", preset["iterations"], 1)
     int_at_least("preset.eval_episodes", preset["eval_episodes"], 1)
     int_at_least("preset.eval_every", preset["eval_every"], 0)

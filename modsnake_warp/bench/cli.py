@@ -13,7 +13,8 @@ SOLVERS = ("featherstone", "mujoco")
 
 
 def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bool, training: bool,
-              profile: bool, folds: int = 2, say=lambda *a: None, on_point=lambda res: None) -> dict:
+              profile: bool, folds: int = 2, say=lambda *a: None, on_point=lambda res: None,
+              processes=(1,)) -> dict:
     """Measure everything `modsnake bench` reports; returns one JSON-ready dict (``on_point(partial)`` is
     called after every measurement, so a long run that is cut off keeps what it measured)."""
     from ..spec import SnakeSpec
@@ -36,15 +37,19 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
         spec = base.replace(solver=solver)
         for w in worlds:
             for kind in envs:
-                say(f"[bench] {kind:5s} {solver} {w} worlds on {device} ...")
-                obj = make_bench_env(kind, spec, w, device)
-                row = {"kind": kind, "solver": solver, "worlds": w, "control_steps_per_s": env_rate(obj, seconds, sync)}
-                ref = out.get("plain_mujoco", {}).get("rollout", {}).get(str(w))
-                if ref and kind != "local":  # the local env is one fold, not the chain MuJoCo steps
-                    row["over_plain_mujoco"] = row["control_steps_per_s"] / ref
-                out["env"].append(row)
-                on_point(out)
-                del obj
+                for procs in processes if kind != "sim" else (1,):
+                    say(f"[bench] {kind:5s} {solver} {w} worlds on {device}, {procs} process(es) ...")
+                    obj = make_bench_env(kind, spec, w, device, processes=procs)
+                    row = {"kind": kind, "solver": solver, "worlds": w, "processes": procs,
+                           "control_steps_per_s": env_rate(obj, seconds, sync)}
+                    if hasattr(obj, "close"):
+                        obj.close()
+                    ref = out.get("plain_mujoco", {}).get("rollout", {}).get(str(w))
+                    if ref and kind != "local":  # the local env is one fold, not the chain MuJoCo steps
+                        row["over_plain_mujoco"] = row["control_steps_per_s"] / ref
+                    out["env"].append(row)
+                    on_point(out)
+                    del obj
     if envs:
         say(f"[bench] fold kernels vs torch, {max(worlds)} worlds ...")
         out["fold_kernels"] = fold_kernels_vs_torch(base.replace(solver=solvers[0]), max(worlds), device, seconds, sync)
@@ -73,12 +78,14 @@ def format_report(res: dict) -> str:
     lines = [f"modsnake bench, {res['meta']['date']}, {res['meta']['device']} "
              f"({res['meta'].get('gpu') or res['meta']['cpu']}, {res['meta']['cpu_cores']} cores)", ""]
     ref = res.get("plain_mujoco", {}).get("rollout", {})
-    lines += ["| env | solver | worlds | control steps/s | / plain MuJoCo rollout |", "|---|---|---:|---:|---:|"]
+    lines += ["| env | solver | worlds | processes | control steps/s | / plain MuJoCo rollout |",
+              "|---|---|---:|---:|---:|---:|"]
     for r in res["env"]:
         ratio = f"{r['over_plain_mujoco']:.2f}x" if "over_plain_mujoco" in r else "-"
-        lines.append(f"| {r['kind']} | {r['solver']} | {r['worlds']} | {r['control_steps_per_s']:,.0f} | {ratio} |")
+        lines.append(f"| {r['kind']} | {r['solver']} | {r['worlds']} | {r['processes']} | "
+                     f"{r['control_steps_per_s']:,.0f} | {ratio} |")
     for w, v in ref.items():
-        lines.append(f"| plain MuJoCo rollout ({res['meta']['cpu_cores']} threads) | C | {w} | {v:,.0f} | 1.00x |")
+        lines.append(f"| plain MuJoCo rollout | C, {res['meta']['cpu_cores']} threads | {w} | 1 | {v:,.0f} | 1.00x |")
     fk = res.get("fold_kernels")
     if fk:
         lines += ["", f"fold frames + fold observations, {fk['rows']} rows: Warp kernels {fk['kernel_us']:.0f} us, "
@@ -110,6 +117,11 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"--solvers: got {bad}, allowed: any of {list(SOLVERS)}")
     if args.seconds <= 0:
         raise ConfigError(f"--seconds: got {args.seconds}, allowed: > 0")
+    import os
+
+    processes = args.processes or ([1, 2] if device == "cpu" and (os.cpu_count() or 1) >= 2 else [1])
+    if device != "cpu" and max(processes) > 1:
+        raise ConfigError(f"--processes: got {processes} on {device}, allowed: 1 off the CPU")
     say = (lambda *a: None) if args.json else (lambda *a: print(*a, file=sys.stderr, flush=True))
     from ..policy_io import write_json
 
@@ -118,7 +130,7 @@ def cmd_bench(args) -> int:
             write_json(args.out, partial)
 
     res = run_bench(device, args.worlds, args.solvers, args.envs, args.seconds, not args.no_mujoco,
-                    not args.no_training, not args.no_profile, args.folds, say, on_point)
+                    not args.no_training, not args.no_profile, args.folds, say, on_point, processes)
     on_point(res)
     print(json.dumps(res, indent=2) if args.json else format_report(res))
     return 0
@@ -136,6 +148,8 @@ def add_bench_command(sub) -> None:
     b.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="featherstone and/or mujoco (default both)")
     b.add_argument("--envs", nargs="*", default=list(ENV_KINDS), help=f"any of {' '.join(ENV_KINDS)} (default all)")
     b.add_argument("--folds", type=_positive_int("--folds"), default=2, help="n of the snake (default 2)")
+    b.add_argument("--processes", type=_positive_int("--processes"), nargs="+", default=None,
+                   help="worker-process counts for the envs (CPU; default 1 2 on a machine with 2+ cores)")
     b.add_argument("--seconds", type=float, default=2.0, help="timed seconds per point (default 2)")
     b.add_argument("--no-mujoco", action="store_true", help="skip the plain MuJoCo reference (CPU only anyway)")
     b.add_argument("--no-training", action="store_true", help="skip the training-throughput runs")

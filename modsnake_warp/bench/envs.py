@@ -33,11 +33,26 @@ class RandomLocal:
         """Any fold fits an untrained policy of the right size."""
 
 
-def make_bench_env(kind: str, spec, worlds: int, device: str, local=None):
-    """The object ``kind`` benchmarks: a Sim (with random fixed targets) or an env with default configs."""
+#: The training stage whose env each benchmarked kind is.
+STAGE_OF = {"local": "local", "reuse": "global", "flat": "flat"}
+
+
+def make_bench_env(kind: str, spec, worlds: int, device: str, local=None, processes: int = 1):
+    """The object ``kind`` benchmarks: a Sim (with random fixed targets) or an env with default configs; with
+    ``processes`` > 1 (CPU, envs only) the env's worlds split over that many worker processes."""
     from ..envs import FlatEnv, LocalReachEnv, ReuseEnv
     from ..sim import Sim
     from .mujoco_ref import random_targets
+
+    if processes > 1:
+        from ..envs.multiproc import EnvFactory, ProcessVecEnv
+
+        if kind not in STAGE_OF:
+            raise ValueError(f"bench: --processes applies to {sorted(STAGE_OF)}, not {kind!r}")
+        fold_spec = spec.fold() if kind == "local" else spec
+        factory = EnvFactory(STAGE_OF[kind], fold_spec.to_dict(), {"reach": {}, "reuse": {}}, 0,
+                             random_local=kind == "reuse")
+        return ProcessVecEnv(factory, worlds, processes)
 
     if kind == "sim":
         sim = Sim(spec, worlds, device)

@@ -1,0 +1,73 @@
+"""Accuracy of fewer physics substeps: joint and tip trajectories against the same solver at a fine dt.
+
+Every configuration runs the default 2x6 snake (W worlds) through the same sequence of random joint targets
+(a new target inside the limits every ``--hold`` control steps, slewed as in training) for ``--steps`` control
+steps from rest, and is compared with a reference run of the same solver at ``--ref-substeps`` substeps:
+max and RMS joint-angle deviation [rad], max tip-position deviation [mm], and whether the run stayed finite.
+The spec's explicit-stability check is bypassed for the coarse Featherstone runs (that is what is measured).
+
+    python benchmarks/substeps.py [--solver featherstone] [--substeps 10 8 6 4] [--ref-substeps 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import torch
+import warp as wp
+
+
+def trajectory(spec, worlds: int, steps: int, hold: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(joint_q [steps, W, D], last tip position [steps, W, 3]) of ``spec`` under the fixed target sequence."""
+    from modsnake_warp.sim import Sim
+
+    sim = Sim(spec, worlds, "cpu")
+    g = torch.Generator().manual_seed(0)
+    qs, tips = [], []
+    for t in range(steps):
+        if t % hold == 0:
+            u = torch.rand(worlds, spec.dof, generator=g, dtype=torch.float64)
+            sim.command.copy_((spec.target_low + (spec.target_high - spec.target_low) * u).to(sim.command.dtype))
+        sim.step()
+        qs.append(sim.joint_q.clone())
+        tips.append(sim.fold_tip[:, -1, :3].clone())
+    return torch.stack(qs), torch.stack(tips)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--solver", default="featherstone", choices=["featherstone", "mujoco"])
+    p.add_argument("--substeps", type=int, nargs="+", default=[10, 8, 6, 4])
+    p.add_argument("--ref-substeps", type=int, default=40)
+    p.add_argument("--worlds", type=int, default=32)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--hold", type=int, default=25, help="control steps per random target (default 25 = 0.5 s)")
+    args = p.parse_args()
+    wp.config.log_level = wp.LOG_WARNING
+    torch.set_num_threads(1)
+    from modsnake_warp import SnakeSpec
+
+    SnakeSpec.check_explicit_stability = lambda self, *a: None  # measure the coarse runs instead of refusing them
+    base = SnakeSpec(solver=args.solver)
+    ref_q, ref_tip = trajectory(base.replace(substeps=args.ref_substeps), args.worlds, args.steps, args.hold)
+    for sub in args.substeps:
+        spec = base.replace(substeps=sub)
+        try:
+            q, tip = trajectory(spec, args.worlds, args.steps, args.hold)
+            finite = bool(torch.isfinite(q).all())
+        except Exception as e:  # noqa: BLE001  (a refused or diverged configuration is a result here)
+            print(json.dumps({"solver": args.solver, "substeps": sub, "error": f"{type(e).__name__}: {e}"}))
+            continue
+        dq = (q - ref_q).abs()
+        print(json.dumps({
+            "solver": args.solver, "substeps": sub, "dt_ms": round(1e3 * spec.control_dt / sub, 3),
+            "reference_substeps": args.ref_substeps, "finite": finite,
+            "max_joint_dev_rad": float(dq.max()) if finite else None,
+            "rms_joint_dev_rad": float(dq.pow(2).mean().sqrt()) if finite else None,
+            "max_tip_dev_mm": float(1e3 * (tip - ref_tip).norm(dim=-1).max()) if finite else None,
+        }), flush=True)
+
+
+if __name__ == "__main__":
+    main()
