@@ -53,21 +53,34 @@ class CompareConfig:
         v.int_at_least("--eval-episodes", self.eval_episodes, 1)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
-        bad = [m for m in self.methods if m not in METHODS]
-        if bad or not self.methods:
-            raise ConfigError(f"--methods: got {list(self.methods)}, allowed: one or more of {list(METHODS)}")
+        bad = [m for m in self.methods if not _valid_method(m)]
+        if bad or not self.methods or len(set(self.methods)) != len(self.methods):
+            raise ConfigError(f"--methods: got {list(self.methods)}, allowed: distinct names from {list(METHODS)}, "
+                              "or reuse:N (the reuse method with N layer-1 iterations)")
         if self.local_iterations is not None:
             v.int_at_least("--local-iterations", self.local_iterations, 1)
 
 
+def _valid_method(m: str) -> bool:
+    base, sep, arg = m.partition(":")
+    return base in METHODS and (not sep or (base == "reuse" and arg.isdigit() and int(arg) >= 1))
+
+
+def split_method(m: str) -> tuple[str, int | None]:
+    """"reuse:100" -> ("reuse", 100); "flat" -> ("flat", None)."""
+    base, _, arg = m.partition(":")
+    return base, int(arg) if arg else None
+
+
 def run_dir(out: str, method: str, seed: int) -> str:
     """Where one (method, seed) run writes."""
-    return os.path.join(out, method, f"seed{seed}")
+    return os.path.join(out, method.replace(":", "_l1_"), f"seed{seed}")
 
 
 # ---------------------------------------------------------------------- one run per method
-def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
-    """Layer 1 with the whole-task zero-theta probe, then layer 2 until the budget is spent."""
+def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say, local_iterations=None) -> dict:
+    """Layer 1 (``local_iterations`` or the config's or the preset's iterations) with the whole-task zero-theta
+    probe, then layer 2 until the budget is spent."""
     from tensordict import TensorDict
 
     from .curves import Curve
@@ -77,7 +90,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
     from .training import resolve_preset, train_global, train_local
 
     quick = QUICK_PPO if cfg.quick else {}
-    local_its = cfg.local_iterations or (2 if cfg.quick else None)
+    local_its = local_iterations or cfg.local_iterations or (2 if cfg.quick else None)
     local_preset = resolve_preset("local", quick, seed, iterations=local_its)
     global_preset = resolve_preset("global", quick, seed)
     spec = SnakeSpec.from_dict(global_preset["spec"])
@@ -161,12 +174,15 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
         with open(path) as f:
             done = json.load(f)
         same = all(done.get(k) == getattr(cfg, k) for k in ("budget", "eval_every", "eval_episodes", "quick"))
-        if same and (method != "reuse" or done.get("local_iterations") == cfg.local_iterations):
+        if same and (method != "reuse" or done.get("local_iterations") == cfg.local_iterations):  # reuse:N: in N
             say(f"[compare] {method} seed {seed}: done before, reading {path}")
             return done
     os.makedirs(where, exist_ok=True)
     t0 = time.time()
-    res = RUNNERS[method](where, cfg, seed, device, say)
+    base, local_its = split_method(method)
+    runner = RUNNERS[base]
+    res = runner(where, cfg, seed, device, say, local_iterations=local_its) if local_its else \
+        runner(where, cfg, seed, device, say)
     res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations,
                total_wall_s=round(time.time() - t0, 1), device=device)
@@ -256,7 +272,8 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
             "best_success_rate_mean": sum(max(p["success_rate"] for p in runs[(m, s)]["points"])
                                           for s in cfg.seeds) / len(cfg.seeds),
         }
-    summary["ratio_flat_over_reuse"] = _ratio(summary, cfg.budget)
+    summary["ratio_flat_over_reuse"] = {m: _ratio(summary, cfg.budget, m) for m in cfg.methods
+                                        if m.startswith("reuse")}
     write_json(os.path.join(out, "summary.json"), summary)
     plot_success(os.path.join(out, "success.png"), runs, cfg, TARGET)
     plot_rewards(os.path.join(out, "reward.png"), runs, cfg)
@@ -265,12 +282,12 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
     return summary
 
 
-def _ratio(summary: dict, budget: int) -> dict | None:
+def _ratio(summary: dict, budget: int, reuse_key: str = "reuse") -> dict | None:
     """steps_flat / steps_reuse to the target; a lower bound when flat PPO never reached it within the budget."""
     ms = summary["methods"]
-    if "reuse" not in ms or "flat" not in ms or ms["reuse"]["mean_steps_to_target"] is None:
+    if reuse_key not in ms or "flat" not in ms or ms[reuse_key]["mean_steps_to_target"] is None:
         return None
-    reuse = ms["reuse"]["mean_steps_to_target"]
+    reuse = ms[reuse_key]["mean_steps_to_target"]
     flat = ms["flat"]["mean_steps_to_target"]
     if flat is None:
         return {"value": budget / reuse, "kind": "lower bound (flat PPO did not reach the target on every seed)"}
@@ -286,9 +303,11 @@ def format_table(summary: dict) -> str:
         steps = r["mean_steps_to_target"]
         lines.append(f"| {m} | {r['seeds_reaching_target']}/{len(summary['seeds'])} | "
                      f"{'-' if steps is None else f'{steps / 1e6:.2f}M'} | {100 * r['best_success_rate_mean']:.1f} % |")
-    ratio = summary.get("ratio_flat_over_reuse")
-    if ratio:
-        lines.append(f"\nsteps_flat / steps_reuse = {ratio['value']:.2f} ({ratio['kind']})")
+    for m, ratio in summary.get("ratio_flat_over_reuse", {}).items():
+        if ratio:
+            lines.append(f"\nsteps_flat / steps_{m} = {ratio['value']:.2f} ({ratio['kind']})")
+        else:
+            lines.append(f"\nsteps_flat / steps_{m}: not defined ({m} did not reach the target on every seed)")
     return "\n".join(lines)
 
 

@@ -43,22 +43,30 @@ def _finish(plt, fig, ax, path, title, ylabel):
     os.replace(tmp, path)
 
 
+def _style(m: str):
+    """(color, label, linestyle) of a method name ("reuse:N" = reuse with N layer-1 iterations)."""
+    base, _, arg = m.partition(":")
+    label = LABELS.get(base, base) + (f", layer 1 = {arg} iterations" if arg else "")
+    return COLORS.get(base), label, (0, (5, 1, 1, 1)) if arg else "-"
+
+
 def plot_success(path: str, runs: dict, cfg, target: float) -> None:
     """Held-out success vs env steps per method; the reuse method's layer-1 part (theta = 0 probe) dashed."""
     plt, fig, ax = _figure()
     for m in cfg.methods:
         pts = [runs[(m, s)]["points"] for s in cfg.seeds]
         xs, mean, lo, hi = _band([([p["env_steps"] for p in q], [p["success_rate"] for p in q]) for q in pts])
-        color = COLORS.get(m)
-        if m == "reuse":
+        color, label, ls = _style(m)
+        if m.startswith("reuse"):
             split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
             one = xs <= split
-            ax.plot(xs[one], 100 * mean[one], "--", color=color, label="reuse, layer 1 training (stack at theta = 0)")
-            ax.plot(xs[~one | (xs == split)], 100 * mean[~one | (xs == split)], color=color, label=LABELS[m])
-            ax.axvline(split, color=color, alpha=0.3, lw=1)
+            ax.plot(xs[one], 100 * mean[one], ":", color=color, alpha=0.8, lw=1.2,
+                    label=f"{label}: layer 1 training (stack at theta = 0)")
+            ax.plot(xs[~one | (xs == split)], 100 * mean[~one | (xs == split)], color=color, ls=ls, label=label)
+            ax.axvline(split, color=color, alpha=0.3, lw=1, ls=ls)
         else:
-            ax.plot(xs, 100 * mean, color=color, label=LABELS.get(m, m))
-        ax.fill_between(xs, 100 * lo, 100 * hi, color=color, alpha=0.2)
+            ax.plot(xs, 100 * mean, color=color, ls=ls, label=label)
+        ax.fill_between(xs, 100 * lo, 100 * hi, color=color, alpha=0.15)
     ax.axhline(100 * target, color="k", lw=0.8, ls=":", label=f"{100 * target:.0f} % target")
     ax.set_ylim(-2, 102)
     _finish(plt, fig, ax, path, f"{cfg.eval_episodes} held-out goals, {len(cfg.seeds)} seeds (band: min-max)",
@@ -74,7 +82,8 @@ def plot_rewards(path: str, runs: dict, cfg) -> None:
         if not all(len(x) for x, _ in series):
             continue
         xs, mean, lo, hi = _band(series)
-        ax.plot(xs, mean, color=COLORS.get(m), label=LABELS.get(m, m) + (" (layer 2)" if m == "reuse" else ""))
-        ax.fill_between(xs, lo, hi, color=COLORS.get(m), alpha=0.2)
+        color, label, ls = _style(m)
+        ax.plot(xs, mean, color=color, ls=ls, label=label + (" (layer 2)" if m.startswith("reuse") else ""))
+        ax.fill_between(xs, lo, hi, color=color, alpha=0.15)
     _finish(plt, fig, ax, path, "training reward of the global task (distance + proximity + progress terms)",
             "mean reward per control step")

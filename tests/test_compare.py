@@ -61,6 +61,10 @@ def test_compare_config_rejects_bad_input():
 
     with pytest.raises(ConfigError, match=r"--methods: got \['reuse', 'ppo'\]"):
         CompareConfig(methods=("reuse", "ppo"))
+    for bad in (("reuse:0",), ("flat:3",), ("reuse", "reuse")):
+        with pytest.raises(ConfigError, match="--methods"):
+            CompareConfig(methods=bad)
+    assert CompareConfig(methods=("reuse:100", "flat")).methods == ("reuse:100", "flat")
     with pytest.raises(ConfigError, match="--seeds"):
         CompareConfig(seeds=(1, 1))
     with pytest.raises(ConfigError, match="--budget"):
