@@ -23,8 +23,9 @@ from dataclasses import dataclass
 from .validate import ConfigError
 
 METHODS = ("reuse", "flat", "a3c")
-#: The success rate whose first crossing the comparison reports.
+#: The success rate whose first crossing the comparison reports (and a lower one beside it).
 TARGET = 0.9
+LOW_TARGET = 0.8
 CURVE_COLUMNS = ("method", "seed", "env_steps", "success_rate", "mean_final_distance_m", "train_wall_s", "phase")
 REWARD_COLUMNS = ("method", "seed", "env_steps", "task_reward")
 #: Small runs for smoke tests: every stage a few iterations on a few worlds.
@@ -260,7 +261,8 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
     _write_csv(os.path.join(out, "rewards.csv"), REWARD_COLUMNS,
                [{"method": m, "seed": s, **p} for (m, s), r in runs.items() for p in r["rewards"]])
     summary = {"budget": cfg.budget, "eval_every": cfg.eval_every, "eval_episodes": cfg.eval_episodes,
-               "seeds": list(cfg.seeds), "target_success_rate": TARGET, "methods": {}}
+               "seeds": list(cfg.seeds), "target_success_rate": TARGET, "low_target_success_rate": LOW_TARGET,
+               "methods": {}}
     for m in cfg.methods:
         per_seed = {s: first_crossing(runs[(m, s)]["points"]) for s in cfg.seeds}
         reached = [v for v in per_seed.values() if v is not None]
@@ -272,6 +274,12 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
             "best_success_rate_mean": sum(max(p["success_rate"] for p in runs[(m, s)]["points"])
                                           for s in cfg.seeds) / len(cfg.seeds),
         }
+        # A second, lower bar: where the methods' curves part early (the reuse prior is high from the start).
+        low = {s: first_crossing(runs[(m, s)]["points"], LOW_TARGET) for s in cfg.seeds}
+        summary["methods"][m]["mean_steps_to_low_target"] = (
+            sum(low.values()) / len(low) if all(v is not None for v in low.values()) else None)
+        summary["methods"][m]["final_success_rate_mean"] = sum(
+            runs[(m, s)]["final_success_rate"] for s in cfg.seeds) / len(cfg.seeds)
     summary["ratio_flat_over_reuse"] = {m: _ratio(summary, cfg.budget, m) for m in cfg.methods
                                         if m.startswith("reuse")}
     write_json(os.path.join(out, "summary.json"), summary)
@@ -297,12 +305,20 @@ def _ratio(summary: dict, budget: int, reuse_key: str = "reuse") -> dict | None:
 def format_table(summary: dict) -> str:
     """The steps-to-target table as Markdown."""
     pct = round(100 * summary["target_success_rate"])
-    lines = [f"| method | seeds at {pct} % | mean env steps to {pct} % | best success (mean over seeds) |",
-             "|---|---|---|---|"]
+    low = round(100 * summary.get("low_target_success_rate", 0.8))
+    lines = [f"| method | env steps to {low} % (mean) | seeds at {pct} % | env steps to {pct} % (mean) | "
+             "best held-out success (mean over seeds) | final held-out success (mean) |",
+             "|---|---:|---:|---:|---:|---:|"]
+
+    def fmt(steps):
+        return "-" if steps is None else f"{steps / 1e6:.2f}M"
+
     for m, r in summary["methods"].items():
-        steps = r["mean_steps_to_target"]
-        lines.append(f"| {m} | {r['seeds_reaching_target']}/{len(summary['seeds'])} | "
-                     f"{'-' if steps is None else f'{steps / 1e6:.2f}M'} | {100 * r['best_success_rate_mean']:.1f} % |")
+        final = r.get("final_success_rate_mean")
+        lines.append(f"| {m} | {fmt(r.get('mean_steps_to_low_target'))} | {r['seeds_reaching_target']}/"
+                     f"{len(summary['seeds'])} | {fmt(r['mean_steps_to_target'])} | "
+                     f"{100 * r['best_success_rate_mean']:.1f} % | "
+                     f"{'-' if final is None else f'{100 * final:.1f} %'} |")
     for m, ratio in summary.get("ratio_flat_over_reuse", {}).items():
         if ratio:
             lines.append(f"\nsteps_flat / steps_{m} = {ratio['value']:.2f} ({ratio['kind']})")

@@ -82,7 +82,7 @@ def test_compare_from_a_tiny_budget_writes_csv_table_and_figures(tmp_path, capsy
             "--seeds", "0", "1", "--out", out]
     assert main(argv) == 0
     printed = capsys.readouterr().out
-    assert "| method | seeds at 90 %" in printed and "[compare] reuse seed 1: layer 2" in printed
+    assert "| method | env steps to 80 % (mean) | seeds at 90 %" in printed and "[compare] reuse seed 1: layer 2" in printed
     rows = _read(os.path.join(out, "curves.csv"))
     assert tuple(rows[0]) == CURVE_COLUMNS
     assert {(r["method"], r["seed"]) for r in rows} == {(m, s) for m in ("reuse", "flat", "a3c") for s in "01"}
