@@ -122,6 +122,10 @@ def cmd_pipeline(args) -> int:
     lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed)
     print(f"[pipeline] layer 2: the global theta policy over the frozen local one -> {global_dir}", flush=True)
     train_global(global_dir, local_dir, device=device, overrides=overrides, seed=args.seed)
+    from .train.ppo import dist_ranks
+
+    if dist_ranks()[0] != 0:
+        return 0  # under torchrun rank 0 alone evaluates and writes the USD rollout
     episodes = 64 if args.quick else 1000
     res = evaluate_policy_dir(global_dir, episodes, None, device)
     print(f"[pipeline] local fold policy: {100 * lm['success_rate']:.1f}% held-out success", flush=True)

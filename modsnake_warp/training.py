@@ -79,6 +79,9 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
     raise ConfigError(f"stage: got {stage!r}, allowed: ('local', 'global', 'flat', 'a3c')")
 
 
+#: Seed offset of each torchrun rank's worlds (rank 0 keeps the preset's seed): distinct goal streams per rank.
+RANK_SEED_STRIDE = 104_729
+
 #: Stages whose policy acts on the whole n-fold snake: it fits only the n it was trained for.
 WHOLE_SNAKE_STAGES = ("global", "flat", "a3c")
 
@@ -104,8 +107,16 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
 
     With a :class:`~modsnake_warp.curves.Curve`, the policy is also judged on held-out goals at the curve's
     env-step intervals (on this stage's own task unless the curve brings its own ``evaluate``); its points and
-    reward trend go into the metrics as ``curve`` and ``reward_trend``."""
-    from modsnake_warp.train.ppo import PPOTrainer
+    reward trend go into the metrics as ``curve`` and ``reward_trend``.
+
+    Under ``torchrun`` (WORLD_SIZE > 1) every rank steps its own worlds (its own goal seed; on CUDA its own GPU,
+    cuda:LOCAL_RANK) and PPO averages the gradients over ranks; only rank 0 evaluates, prints and writes."""
+    from modsnake_warp.train.ppo import PPOTrainer, dist_ranks
+
+    rank, local_rank, world = dist_ranks()
+    main = rank == 0
+    if world > 1 and str(device).startswith("cuda"):
+        device = f"cuda:{local_rank}"  # one GPU per rank
 
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
     spec = stage_spec(stage, preset)
@@ -119,7 +130,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         if local.stage != "local":
             raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
         config["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
-    say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    say = (lambda *a: None) if quiet or not main else (lambda *a: print(*a, flush=True))
     tag = f"[{stage}]"
     ckpt = os.path.join(out, "model.pt")
     best_ckpt = os.path.join(out, "model_best.pt")
@@ -132,27 +143,30 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
-    env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"], local,
+    env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"] + RANK_SEED_STRIDE * rank, local,
                    processes=preset["processes"])
-    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local, held_out=True)
-    trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb"), device=device)
+    eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
+                        held_out=True) if main else None
+    trainer = PPOTrainer(env, preset["runner"], log_dir=os.path.join(out, "tb") if main else None, device=device)
     if resume:
         trainer.load(ckpt)
         say(f"{tag} resumed {ckpt} at iteration {trainer.state.iteration}, {_fmt_steps(trainer.state.env_steps)} steps")
-    if local is not None:  # the global policy directory carries its frozen local policy: it is self-contained
+    if local is not None and main:  # the global policy directory carries its frozen local policy: self-contained
         os.makedirs(os.path.join(out, "local"), exist_ok=True)
         for name in ("policy.pt", "spec.json", "config.json", "metrics.json"):
             src = os.path.join(local_dir, name)
             if os.path.isfile(src) and os.path.abspath(src) != os.path.abspath(os.path.join(out, "local", name)):
                 shutil.copyfile(src, os.path.join(out, "local", name))
         config["local_steps"] = _local_steps(local_dir)
-    write_json(os.path.join(out, "spec.json"), spec.to_dict())
-    write_json(os.path.join(out, "config.json"), config)
+    if main:
+        write_json(os.path.join(out, "spec.json"), spec.to_dict())
+        write_json(os.path.join(out, "config.json"), config)
     what = {"local": f"k={spec.k} fold", "global": f"{spec.n}x{spec.k} snake over the frozen local policy",
             "flat": f"{spec.n}x{spec.k} snake, one flat policy on all {spec.dof} joints"}[stage]
     procs = f" in {preset['processes']} processes" if preset["processes"] > 1 else ""
     solver = getattr(env, "solver_name", None) or env.sim.solver_name
-    say(f"{tag} {what}, {preset['num_envs']} worlds{procs} on {device} ({solver}), {preset['iterations']} "
+    ranks = f" x {world} ranks" if world > 1 else ""
+    say(f"{tag} {what}, {preset['num_envs']} worlds{procs}{ranks} on {device} ({solver}), {preset['iterations']} "
         f"iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} validation goals while training, "
         f"{preset['eval_episodes']} held-out at the end; writing {out}")
 
@@ -175,6 +189,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
 
     def on_iteration(tr, info):
         it = info["iteration"]
+        if not main:
+            return
         if curve is not None:
             curve.after_iteration(tr.policy(), info, last=it == end_it)
         held = ""
@@ -192,7 +208,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
             say(f"{tag} it {it:4d}/{end_it}  steps {_fmt_steps(info['env_steps']):>6}  train-success {train}"
                 f"{held}  reward {info['mean_reward']:+.3f}  {rate / 1e3:.1f}k steps/s  ETA {_fmt_time(eta)}")
 
-    if curve is not None:
+    if curve is not None and main:
         if curve.evaluate is None:
             curve_env = make_env(stage, spec, config, curve.episodes, device, HELD_OUT_SEED, local, held_out=True)
             curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
@@ -201,13 +217,17 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     try:
         trainer.learn(preset["iterations"], on_iteration)
     except KeyboardInterrupt:
-        trainer.save(ckpt)
+        if main:
+            trainer.save(ckpt)
         say(f"{tag} interrupted at iteration {trainer.state.iteration}; checkpoint saved to {ckpt} (--resume)")
         sys.exit(130)
-    trainer.save(ckpt)
     if hasattr(env, "close"):
         env.close()  # worker processes of a ProcessVecEnv
     st = trainer.state
+    if not main:
+        return {"stage": stage, "rank": rank, "world_size": world, "env_steps": st.env_steps,
+                "iterations": st.iteration}
+    trainer.save(ckpt)
     selected = st.iteration
     if preset["keep_best"] and os.path.isfile(best_ckpt) and st.history:
         best = max(st.history, key=lambda h: h["success_rate"])
@@ -235,6 +255,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         "history": st.history,
         "device": device,
         "seed": preset["seed"],
+        "world_size": world,  # torchrun ranks (env_steps counts every rank's worlds)
     }
     if stage == "global":
         metrics["local_env_steps"] = config["local_steps"]

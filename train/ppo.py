@@ -29,6 +29,36 @@ class TrainState:
     history: list = field(default_factory=list)  # held-out evaluations: dicts with env_steps, wall_s, success_rate
 
 
+def dist_ranks() -> tuple[int, int, int]:
+    """(global rank, local rank, world size) of this process under torchrun (0, 0, 1 without it)."""
+    return int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
+
+
+class _Runner(OnPolicyRunner):
+    """rsl-rl's runner with a torch.distributed setup that also runs on the CPU: rsl-rl 5.5.1 hard-codes the nccl
+    backend and cuda:LOCAL_RANK; here CUDA ranks use nccl on their own GPU and CPU ranks use gloo."""
+
+    def _configure_multi_gpu(self) -> None:
+        self.gpu_global_rank, self.gpu_local_rank, self.gpu_world_size = dist_ranks()
+        self.is_distributed = self.gpu_world_size > 1
+        if not self.is_distributed:
+            self.cfg["multi_gpu"] = None
+            return
+        if not 0 <= self.gpu_global_rank < self.gpu_world_size:
+            raise ConfigError(f"RANK: got {self.gpu_global_rank}, allowed: 0..{self.gpu_world_size - 1} (WORLD_SIZE)")
+        self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                 "world_size": self.gpu_world_size}
+        cuda = str(self.device).startswith("cuda")
+        if cuda and str(self.device) != f"cuda:{self.gpu_local_rank}":
+            raise ConfigError(f"--device: got {self.device} on local rank {self.gpu_local_rank}, allowed: "
+                              f"cuda:{self.gpu_local_rank} (one GPU per rank)")
+        if not torch.distributed.is_initialized():
+            torch.distributed.init_process_group(backend="nccl" if cuda else "gloo", rank=self.gpu_global_rank,
+                                                 world_size=self.gpu_world_size)
+        if cuda:
+            torch.cuda.set_device(self.gpu_local_rank)
+
+
 class PPOTrainer:
     """rsl-rl PPO on ``env`` with ``runner_cfg`` (rsl-rl 5.5.1 dict). TensorBoard goes to ``log_dir`` if given."""
 
@@ -39,7 +69,7 @@ class PPOTrainer:
         zero_init = bool(cfg.pop("zero_init_actor_output", False))
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models; our summary is shorter
-                self.runner = OnPolicyRunner(env, cfg, log_dir=log_dir, device=str(device))
+                self.runner = _Runner(env, cfg, log_dir=log_dir, device=str(device))
         except (TypeError, ValueError, KeyError, AttributeError, ImportError) as e:
             raise ConfigError(f"preset.runner: rsl-rl rejected the configuration: {type(e).__name__}: {e}") from None
         self.alg = self.runner.alg
@@ -50,7 +80,9 @@ class PPOTrainer:
                 last.bias.zero_()
         self.state = TrainState()
         # Counted in simulator control steps, so envs that act every few control steps compare fairly.
-        self.steps_per_iteration = env.num_envs * cfg["num_steps_per_env"] * getattr(env, "control_steps_per_step", 1)
+        # Under torchrun every rank steps its own worlds: the iteration's steps are all ranks' steps.
+        self.steps_per_iteration = (env.num_envs * cfg["num_steps_per_env"] * getattr(env, "control_steps_per_step", 1)
+                                    * self.runner.gpu_world_size)
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path: str) -> None:
@@ -85,6 +117,8 @@ class PPOTrainer:
         runner, alg, env = self.runner, self.alg, self.env
         obs = env.get_observations().to(runner.device)
         alg.train_mode()
+        if runner.is_distributed:
+            alg.broadcast_parameters()  # every rank starts from rank 0's weights (and after a resume, too)
         runner.logger.init_logging_writer()
         for _ in range(iterations):
             t0 = time.time()
