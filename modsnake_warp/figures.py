@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 COLORS = {"reuse": "tab:blue", "flat": "tab:orange", "a3c": "tab:green"}
-LABELS = {"reuse": "policy reuse (layer 1 + layer 2)", "flat": "flat PPO (DPPO)", "a3c": "A3C"}
+LABELS = {"reuse": "policy reuse", "flat": "flat PPO (DPPO)", "a3c": "A3C"}
+#: Bins of the reward trend: per-iteration rewards swing with the phase of the (synchronised) episodes.
+REWARD_BINS = 50
 
 
 def _band(series):
@@ -17,6 +19,13 @@ def _band(series):
     xs = xs[xs <= last]
     ys = np.stack([np.interp(xs, np.asarray(x, float), np.asarray(y, float)) for x, y in series])
     return xs, ys.mean(0), ys.min(0), ys.max(0)
+
+
+def _binned(x, y, edges):
+    """Mean of y per bin of x (bins without points dropped) -> (bin centres, means)."""
+    idx = np.clip(np.digitize(x, edges) - 1, 0, len(edges) - 2)
+    keep = np.unique(idx)
+    return (0.5 * (edges[keep] + edges[keep + 1]), np.array([y[idx == i].mean() for i in keep]))
 
 
 def _figure():
@@ -46,7 +55,7 @@ def _finish(plt, fig, ax, path, title, ylabel):
 def _style(m: str):
     """(color, label, linestyle) of a method name ("reuse:N" = reuse with N layer-1 iterations)."""
     base, _, arg = m.partition(":")
-    label = LABELS.get(base, base) + (f", layer 1 = {arg} iterations" if arg else "")
+    label = LABELS.get(base, base) + (f", layer 1 = {arg} it" if arg else "")
     return COLORS.get(base), label, (0, (5, 1, 1, 1)) if arg else "-"
 
 
@@ -61,7 +70,7 @@ def plot_success(path: str, runs: dict, cfg, target: float) -> None:
             split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
             one = xs <= split
             ax.plot(xs[one], 100 * mean[one], ":", color=color, alpha=0.8, lw=1.2,
-                    label=f"{label}: layer 1 training (stack at theta = 0)")
+                    label=f"{label}: during layer 1 (stack at theta = 0)")
             ax.plot(xs[~one | (xs == split)], 100 * mean[~one | (xs == split)], color=color, ls=ls, label=label)
             ax.axvline(split, color=color, alpha=0.3, lw=1, ls=ls)
         else:
@@ -81,9 +90,12 @@ def plot_rewards(path: str, runs: dict, cfg) -> None:
                   for s in cfg.seeds]
         if not all(len(x) for x, _ in series):
             continue
+        edges = np.linspace(0.0, cfg.budget, REWARD_BINS + 1)
+        series = [_binned(np.asarray(x, float), np.asarray(y, float), edges) for x, y in series]
         xs, mean, lo, hi = _band(series)
         color, label, ls = _style(m)
         ax.plot(xs, mean, color=color, ls=ls, label=label + (" (layer 2)" if m.startswith("reuse") else ""))
         ax.fill_between(xs, lo, hi, color=color, alpha=0.15)
-    _finish(plt, fig, ax, path, "training reward of the global task (distance + proximity + progress terms)",
+    _finish(plt, fig, ax, path, f"training task reward (distance + proximity + progress), mean per "
+            f"{cfg.budget / REWARD_BINS / 1e6:.1f}M-step bin",
             "mean reward per control step")
