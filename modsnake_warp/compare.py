@@ -157,7 +157,8 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
         {"a3c": {"total_env_steps": cfg.budget}}
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="A3C")
     say(f"[compare] a3c seed {seed}: {cfg.budget} steps -> {out}")
-    m = train_a3c_stage(out, device=device, overrides=overrides, seed=seed, curve=curve)
+    # A3C's workers share CPU tensors (Hogwild): it runs on the CPU whatever --device the PPO methods use.
+    m = train_a3c_stage(out, device="cpu", overrides=overrides, seed=seed, curve=curve)
     return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 
