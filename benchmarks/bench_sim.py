@@ -138,12 +138,9 @@ def metadata(args) -> dict:
     import torch
     import warp as wp
 
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
-    except OSError:
-        pass
+    from modsnake_warp.bench.timing import cpu_name
+
+    cpu = cpu_name()
     return {
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "cpu": cpu,

@@ -54,14 +54,13 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
         say(f"[bench] fold kernels vs torch, {max(worlds)} worlds ...")
         out["fold_kernels"] = fold_kernels_vs_torch(base.replace(solver=solvers[0]), max(worlds), device, seconds, sync)
     if profile:
-        from .envs import make_bench_env as make
         from .profile import profile_env_step
 
         out["profile"] = []
         for kind in ("reuse", "flat"):
             w = max(worlds)
             say(f"[bench] profile of one {kind} env step, {w} worlds ({solvers[0]}) ...")
-            env = make(kind, base.replace(solver=solvers[0]), w, device)
+            env = make_bench_env(kind, base.replace(solver=solvers[0]), w, device)
             out["profile"].append(profile_env_step(env, 20, sync))
             on_point(out)
     if training:

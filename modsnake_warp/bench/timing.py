@@ -41,18 +41,24 @@ def device_sync(device: str):
     return sync
 
 
-def metadata(device: str) -> dict:
-    """Date, command, CPU/GPU, core count and package versions of this run."""
-    import newton
-    import torch
-    import warp as wp
-
+def cpu_name() -> str:
+    """The CPU's model name (from /proc/cpuinfo where there is one)."""
     cpu = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:
             cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
     except OSError:
         pass
+    return cpu
+
+
+def metadata(device: str) -> dict:
+    """Date, command, CPU/GPU, core count and package versions of this run."""
+    import newton
+    import torch
+    import warp as wp
+
+    cpu = cpu_name()
     meta = {
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "command": shlex.join(["modsnake", *sys.argv[1:]]),
