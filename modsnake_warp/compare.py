@@ -12,6 +12,7 @@ with the local policy as it trains (what layer 2 starts from), then the global p
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -79,9 +80,9 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 
 # ---------------------------------------------------------------------- one run per method
-def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say, local_iterations=None) -> dict:
-    """Layer 1 (``local_iterations`` or the config's or the preset's iterations) with the whole-task zero-theta
-    probe, then layer 2 until the budget is spent."""
+def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
+    """Layer 1 (``cfg.local_iterations`` or the preset's iterations) with the whole-task zero-theta probe, then
+    layer 2 until the budget is spent."""
     from tensordict import TensorDict
 
     from .curves import Curve
@@ -91,7 +92,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say, local_
     from .training import resolve_preset, train_global, train_local
 
     quick = QUICK_PPO if cfg.quick else {}
-    local_its = local_iterations or cfg.local_iterations or (2 if cfg.quick else None)
+    local_its = cfg.local_iterations or (2 if cfg.quick else None)
     local_preset = resolve_preset("local", quick, seed, iterations=local_its)
     global_preset = resolve_preset("global", quick, seed)
     spec = SnakeSpec.from_dict(global_preset["spec"])
@@ -171,20 +172,20 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
     from .policy_io import write_json
 
     where = run_dir(out, method, seed)
+    base, local_its = split_method(method)
+    if local_its:  # reuse:N is the reuse method with N layer-1 iterations
+        cfg = dataclasses.replace(cfg, local_iterations=local_its)
     path = os.path.join(where, "curve.json")
     if os.path.isfile(path):
         with open(path) as f:
             done = json.load(f)
         same = all(done.get(k) == getattr(cfg, k) for k in ("budget", "eval_every", "eval_episodes", "quick"))
-        if same and (method != "reuse" or done.get("local_iterations") == cfg.local_iterations):  # reuse:N: in N
+        if same and (base != "reuse" or done.get("local_iterations") == cfg.local_iterations):
             say(f"[compare] {method} seed {seed}: done before, reading {path}")
             return done
     os.makedirs(where, exist_ok=True)
     t0 = time.time()
-    base, local_its = split_method(method)
-    runner = RUNNERS[base]
-    res = runner(where, cfg, seed, device, say, local_iterations=local_its) if local_its else \
-        runner(where, cfg, seed, device, say)
+    res = RUNNERS[base](where, cfg, seed, device, say)
     res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations,
                total_wall_s=round(time.time() - t0, 1), device=device)
