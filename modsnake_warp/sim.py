@@ -10,6 +10,7 @@ import warp as wp
 from .builder import GRAVITY, build_model
 from .device import resolve_device
 from .kernels import launch_clip_joint_targets, launch_compensate_gravity, launch_eval_fold_frames
+from .physics import SolverChain
 from .spec import SnakeSpec
 
 
@@ -37,7 +38,7 @@ class Sim:
         self.num_worlds = num_worlds
         self.solver_name = spec.resolved_solver(self.device)
         self.substeps = spec.resolved_substeps(self.device)
-        if spec.graph_capture and self.substeps % 2:
+        if spec.graph_capture and self.substeps % 2 and self.solver_name != "chain":  # chain steps in place
             raise ValueError(
                 f"SnakeSpec.substeps: resolves to {self.substeps}, allowed: an even number while graph_capture is on"
             )
@@ -78,6 +79,9 @@ class Sim:
 
     # ------------------------------------------------------------------ construction
     def _make_solver(self):
+        if self.solver_name == "chain":
+            # All substeps inside one launch: step() below calls it once per control step.
+            return SolverChain(self.model, substeps=self.substeps)
         if self.solver_name == "featherstone":
             # Tile GEMM and one mass-matrix update per control step: ~30x faster than the dense default.
             return newton.solvers.SolverFeatherstone(
@@ -122,6 +126,10 @@ class Sim:
                 joint_f=self.control.joint_f,
                 device=self.device,
             )
+        if self.solver_name == "chain":  # in place, every substep inside one kernel
+            self.solver.step(self.state_0, self.state_0, self.control, None, self.spec.control_dt)
+            self._update_fold_frames()
+            return
         for _ in range(self.substeps):
             self.state_0.clear_forces()
             self.solver.step(self.state_0, self.state_1, self.control, None, self.sim_dt)

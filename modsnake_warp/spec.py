@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from . import validate as v
 from .validate import ConfigError
 
-SOLVERS = ("auto", "featherstone", "mujoco")
+SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 GAIN_PROFILES = ("uniform", "inertia")
 AXES = ("x", "y", "z")
-DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4}
+DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 4}
 
 
 class SpecError(ConfigError):
@@ -54,8 +54,8 @@ class SnakeSpec:
     base_pose: tuple[float, ...] = field(default_factory=_upright)  # mount (px, py, pz, qx, qy, qz, qw) [m, -]
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
-    solver: str = "auto"  # "featherstone" | "mujoco" | "auto" (featherstone on CPU, mujoco on CUDA)
-    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco [-]
+    solver: str = "auto"  # "featherstone" | "mujoco" | "chain" (ours) | "auto" (featherstone on CPU, mujoco on CUDA)
+    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 4 chain [-]
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 
@@ -112,7 +112,7 @@ class SnakeSpec:
             raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
         if self.substeps is not None:
             v.int_at_least("SnakeSpec.substeps", self.substeps, 1)
-            if self.graph_capture and self.substeps % 2:
+            if self.graph_capture and self.substeps % 2 and self.solver != "chain":  # chain steps in place
                 raise SpecError(
                     f"SnakeSpec.substeps: got {self.substeps}, allowed: an even number >= 2 while graph_capture "
                     "is on (the two state buffers must line up after a control step)"

@@ -1,0 +1,437 @@
+"""Serial-chain dynamics: Featherstone's articulated-body algorithm (ABA), one thread per chain, every substep
+of a control step inside one launch.
+
+Spatial vectors are (angular, linear) about a per-chain origin ``o`` (the root joint's anchor, so float32 keeps
+its precision however far a world sits from the world origin), all in world axes. Motion vectors are
+``(w, v_o)`` with ``v_o`` the velocity of the body point at ``o``; force vectors are ``(n_o, f)``. Working in
+one frame means the inward pass adds 6x6 inertias without any frame change.
+
+The PD drive, the passive joint spring/damper and an active limit spring/damper are integrated implicitly:
+with ``qd' = qd + dt qdd`` and ``q' = q + dt qd'`` a joint-space force ``ke (q* - q') + kd (qd* - qd')`` is
+linear in ``qdd``, its ``dt^2 ke + dt kd`` part moves to the diagonal of the mass matrix, which in the ABA is
+the joint's ``D_i`` term beside the armature. The rest (gravity, Coriolis, joint_f) is explicit: semi-implicit
+Euler, as MuJoCo's ``implicitfast`` treats its damping.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def cross_motion(a: wp.spatial_vector, b: wp.spatial_vector) -> wp.spatial_vector:
+    """a, b motion vectors (w, v): a x b = (wa x wb, wa x vb + va x wb)."""
+    wa = wp.spatial_top(a)
+    va = wp.spatial_bottom(a)
+    wb = wp.spatial_top(b)
+    vb = wp.spatial_bottom(b)
+    return wp.spatial_vector(wp.cross(wa, wb), wp.cross(wa, vb) + wp.cross(va, wb))
+
+
+@wp.func
+def cross_force(a: wp.spatial_vector, f: wp.spatial_vector) -> wp.spatial_vector:
+    """a motion (w, v), f force (n, f): a x* f = (w x n + v x f, w x f)."""
+    w = wp.spatial_top(a)
+    v = wp.spatial_bottom(a)
+    n = wp.spatial_top(f)
+    ff = wp.spatial_bottom(f)
+    return wp.spatial_vector(wp.cross(w, n) + wp.cross(v, ff), wp.cross(w, ff))
+
+
+@wp.func
+def rigid_inertia(m: float, c: wp.vec3, Ic: wp.mat33) -> wp.spatial_matrix:
+    """Spatial inertia about o of mass m [kg] with COM c (relative to o, world axes) and COM inertia Ic (world)."""
+    C = wp.skew(c)
+    tl = Ic - m * (C * C)
+    mC = m * C
+    out = wp.spatial_matrix()
+    for r in range(3):
+        for s in range(3):
+            out[r, s] = tl[r, s]
+            out[r, s + 3] = mC[r, s]
+            out[r + 3, s] = -mC[r, s]
+    out[3, 3] = m
+    out[4, 4] = m
+    out[5, 5] = m
+    return out
+
+
+@wp.func
+def link_frames(
+    T_parent: wp.transform, X_p: wp.transform, X_c: wp.transform, axis: wp.vec3, q: float
+) -> wp.transform:
+    """World frame of a revolute link: parent frame, joint anchor X_p, rotation q about axis, inverse of X_c."""
+    X_j = wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis, q))
+    return T_parent * X_p * X_j * wp.transform_inverse(X_c)
+
+
+@wp.func
+def chain_accelerations(
+    first: int,
+    count: int,
+    slot0: int,
+    slot_stride: int,
+    joint_X_p: wp.array[wp.transform],
+    joint_X_c: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_child: wp.array[int],
+    body_mass: wp.array[float],
+    body_com: wp.array[wp.vec3],
+    body_inertia: wp.array[wp.mat33],
+    joint_armature: wp.array[float],
+    joint_target_ke: wp.array[float],
+    joint_target_kd: wp.array[float],
+    joint_damping: wp.array[float],
+    joint_stiffness: wp.array[float],
+    joint_rest_q: wp.array[float],
+    joint_limit_lower: wp.array[float],
+    joint_limit_upper: wp.array[float],
+    joint_limit_ke: wp.array[float],
+    joint_limit_kd: wp.array[float],
+    gravity: wp.vec3,
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    joint_target_q: wp.array[float],
+    joint_target_qd: wp.array[float],
+    joint_f: wp.array[float],
+    dt: float,
+    s_S: wp.array[wp.spatial_vector],
+    s_c: wp.array[wp.spatial_vector],
+    s_p: wp.array[wp.spatial_vector],
+    s_I: wp.array[wp.spatial_matrix],
+    s_U: wp.array[wp.spatial_vector],
+    s_Du: wp.array[wp.vec2],
+    qdd: wp.array[float],
+):
+    """Joint accelerations qdd [count] of the chain joints first..first+count-1 (joint index = dof = coord index)
+    with the drives implicit over dt (dt = 0: the plain forward dynamics). s_* are per-link scratch slots."""
+    o = wp.transform_get_translation(joint_X_p[first])
+    T = wp.transform_identity()
+    v = wp.spatial_vector()
+    # Outward: link frames, motion subspaces S, velocities, velocity-product accelerations c, rigid inertias,
+    # bias forces p = v x* I v.
+    for i in range(count):
+        j = first + i
+        b = joint_child[j]
+        T_joint = T * joint_X_p[j]
+        T = link_frames(T, joint_X_p[j], joint_X_c[j], joint_axis[j], joint_q[j])
+        a_w = wp.quat_rotate(wp.transform_get_rotation(T_joint), joint_axis[j])
+        p = wp.transform_get_translation(T_joint) - o
+        S = wp.spatial_vector(a_w, wp.cross(p, a_w))
+        vJ = S * joint_qd[j]
+        v = v + vJ
+        R = wp.quat_to_matrix(wp.transform_get_rotation(T))
+        m = body_mass[b]
+        c = wp.transform_point(T, body_com[b]) - o
+        Ic = R * body_inertia[b] * wp.transpose(R)
+        w = wp.spatial_top(v)
+        P = m * (wp.spatial_bottom(v) + wp.cross(w, c))
+        h = wp.spatial_vector(Ic * w + wp.cross(c, P), P)
+        slot = slot0 + i * slot_stride
+        s_S[slot] = S
+        s_c[slot] = cross_motion(v, vJ)
+        s_p[slot] = cross_force(v, h)
+        s_I[slot] = rigid_inertia(m, c, Ic)
+    # Inward: articulated inertias IA and bias forces pA; D_i carries armature and the implicit drive terms.
+    IA = wp.spatial_matrix()
+    pA = wp.spatial_vector()
+    for r in range(count):
+        i = count - 1 - r
+        j = first + i
+        slot = slot0 + i * slot_stride
+        IA = IA + s_I[slot]
+        pA = pA + s_p[slot]
+        S = s_S[slot]
+        q = joint_q[j]
+        qd = joint_qd[j]
+        ke = joint_target_ke[j]
+        kd = joint_target_kd[j]
+        ks = joint_stiffness[j]
+        kv = joint_damping[j]
+        q_pred = q + dt * qd  # q' = q_pred + dt^2 qdd
+        tau = joint_f[j] + ke * (joint_target_q[j] - q_pred) + kd * (joint_target_qd[j] - qd)
+        tau += ks * (joint_rest_q[j] - q_pred) - kv * qd
+        extra = joint_armature[j] + dt * dt * (ke + ks) + dt * (kd + kv)
+        lo = joint_limit_lower[j]
+        hi = joint_limit_upper[j]
+        if q < lo or q > hi:
+            lim = wp.where(q < lo, lo, hi)
+            lke = joint_limit_ke[j]
+            lkd = joint_limit_kd[j]
+            tau += lke * (lim - q_pred) - lkd * qd
+            extra += dt * dt * lke + dt * lkd
+        U = IA * S
+        D = wp.dot(S, U) + extra
+        u = tau - wp.dot(S, pA)
+        s_U[slot] = U
+        s_Du[slot] = wp.vec2(D, u)
+        if i > 0:
+            Ia = IA - wp.outer(U, U) / D
+            pA = pA + Ia * s_c[slot] + U * (u / D)
+            IA = Ia
+    # Outward: accelerations. Gravity enters as an upward acceleration of the fixed base.
+    acc = wp.spatial_vector(wp.vec3(0.0), -gravity)
+    for i in range(count):
+        j = first + i
+        slot = slot0 + i * slot_stride
+        a1 = acc + s_c[slot]
+        Du = s_Du[slot]
+        x = (Du[1] - wp.dot(s_U[slot], a1)) / Du[0]
+        qdd[j] = x
+        acc = a1 + s_S[slot] * x
+
+
+@wp.func
+def write_chain_bodies(
+    first: int,
+    count: int,
+    joint_X_p: wp.array[wp.transform],
+    joint_X_c: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_child: wp.array[int],
+    body_com: wp.array[wp.vec3],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+):
+    """Forward kinematics of one chain: body_q (world frames) and body_qd in Newton's convention
+    (linear velocity of the COM, angular velocity; world axes)."""
+    T = wp.transform_identity()
+    w = wp.vec3(0.0)
+    v0 = wp.vec3(0.0)  # velocity of the body point at the world origin
+    for i in range(count):
+        j = first + i
+        b = joint_child[j]
+        T_joint = T * joint_X_p[j]
+        T = link_frames(T, joint_X_p[j], joint_X_c[j], joint_axis[j], joint_q[j])
+        a_w = wp.quat_rotate(wp.transform_get_rotation(T_joint), joint_axis[j])
+        qd = joint_qd[j]
+        w = w + a_w * qd
+        v0 = v0 + wp.cross(wp.transform_get_translation(T_joint), a_w) * qd
+        c = wp.transform_point(T, body_com[b])
+        body_q[b] = T
+        body_qd[b] = wp.spatial_vector(v0 + wp.cross(w, c), w)
+
+
+@wp.func
+def chain_gravity(gravity: wp.array[wp.vec3], world: int) -> wp.vec3:
+    """Gravity of a world; global world -1 is the last entry (Newton's layout)."""
+    g = world
+    if g < 0 or g >= gravity.shape[0]:
+        g = gravity.shape[0] - 1
+    return gravity[g]
+
+
+@wp.kernel
+def step_chains(
+    chain_start: wp.array[int],
+    substeps: int,
+    dt: float,
+    slot_chain: int,
+    slot_link: int,
+    joint_X_p: wp.array[wp.transform],
+    joint_X_c: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_child: wp.array[int],
+    body_world: wp.array[int],
+    body_mass: wp.array[float],
+    body_com: wp.array[wp.vec3],
+    body_inertia: wp.array[wp.mat33],
+    joint_armature: wp.array[float],
+    joint_target_ke: wp.array[float],
+    joint_target_kd: wp.array[float],
+    joint_damping: wp.array[float],
+    joint_stiffness: wp.array[float],
+    joint_rest_q: wp.array[float],
+    joint_limit_lower: wp.array[float],
+    joint_limit_upper: wp.array[float],
+    joint_limit_ke: wp.array[float],
+    joint_limit_kd: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    joint_q_in: wp.array[float],
+    joint_qd_in: wp.array[float],
+    joint_target_q: wp.array[float],
+    joint_target_qd: wp.array[float],
+    joint_f: wp.array[float],
+    s_S: wp.array[wp.spatial_vector],
+    s_c: wp.array[wp.spatial_vector],
+    s_p: wp.array[wp.spatial_vector],
+    s_I: wp.array[wp.spatial_matrix],
+    s_U: wp.array[wp.spatial_vector],
+    s_Du: wp.array[wp.vec2],
+    qdd: wp.array[float],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+):
+    """chain_start [C+1] joint ranges; joint_q/qd_in [J] -> joint_q/qd [J] after substeps * dt (may alias the
+    inputs), body_q/body_qd [B] world frames / COM twists; scratch slot = chain * slot_chain + link * slot_link."""
+    chain = wp.tid()
+    first = chain_start[chain]
+    count = chain_start[chain + 1] - first
+    for i in range(count):
+        joint_q[first + i] = joint_q_in[first + i]
+        joint_qd[first + i] = joint_qd_in[first + i]
+    g = chain_gravity(gravity, body_world[joint_child[first]])
+    for s in range(substeps):
+        chain_accelerations(
+            first, count, chain * slot_chain, slot_link,
+            joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
+            joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
+            joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
+            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt,
+            s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
+        )  # fmt: skip
+        # Semi-implicit Euler, the update the implicit drive terms assumed.
+        for i in range(count):
+            j = first + i
+            qd_new = joint_qd[j] + dt * qdd[j]
+            joint_qd[j] = qd_new
+            joint_q[j] = joint_q[j] + dt * qd_new
+    write_chain_bodies(first, count, joint_X_p, joint_X_c, joint_axis, joint_child, body_com, joint_q, joint_qd,
+                       body_q, body_qd)  # fmt: skip
+
+
+@wp.kernel
+def eval_chain_qdd(
+    chain_start: wp.array[int],
+    dt: float,
+    slot_chain: int,
+    slot_link: int,
+    joint_X_p: wp.array[wp.transform],
+    joint_X_c: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_child: wp.array[int],
+    body_world: wp.array[int],
+    body_mass: wp.array[float],
+    body_com: wp.array[wp.vec3],
+    body_inertia: wp.array[wp.mat33],
+    joint_armature: wp.array[float],
+    joint_target_ke: wp.array[float],
+    joint_target_kd: wp.array[float],
+    joint_damping: wp.array[float],
+    joint_stiffness: wp.array[float],
+    joint_rest_q: wp.array[float],
+    joint_limit_lower: wp.array[float],
+    joint_limit_upper: wp.array[float],
+    joint_limit_ke: wp.array[float],
+    joint_limit_kd: wp.array[float],
+    gravity: wp.array[wp.vec3],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    joint_target_q: wp.array[float],
+    joint_target_qd: wp.array[float],
+    joint_f: wp.array[float],
+    s_S: wp.array[wp.spatial_vector],
+    s_c: wp.array[wp.spatial_vector],
+    s_p: wp.array[wp.spatial_vector],
+    s_I: wp.array[wp.spatial_matrix],
+    s_U: wp.array[wp.spatial_vector],
+    s_Du: wp.array[wp.vec2],
+    qdd: wp.array[float],
+):
+    """chain_start [C+1]; joint_q/qd [J] -> qdd [J], the accelerations one implicit step of dt would use."""
+    chain = wp.tid()
+    first = chain_start[chain]
+    count = chain_start[chain + 1] - first
+    g = chain_gravity(gravity, body_world[joint_child[first]])
+    chain_accelerations(
+        first, count, chain * slot_chain, slot_link,
+        joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
+        joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
+        joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
+        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt,
+        s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
+    )  # fmt: skip
+
+
+_MODEL_INPUTS = (
+    "joint_X_p", "joint_X_c", "joint_axis", "joint_child", "body_world", "body_mass", "body_com", "body_inertia",
+    "joint_armature", "joint_target_ke", "joint_target_kd", "joint_damping", "joint_stiffness", "joint_rest_q",
+    "joint_limit_lower", "joint_limit_upper", "joint_limit_ke", "joint_limit_kd", "gravity",
+)  # fmt: skip
+
+
+class ChainScratch:
+    """Per-link work slots of every chain: ``num_chains * max_links`` of each, laid out link-major on CUDA
+    (neighbouring threads read neighbouring slots) and chain-major on the CPU (one thread's slots in a row)."""
+
+    def __init__(self, num_chains: int, max_links: int, device):
+        """Allocate the slots on ``device``."""
+        size = max(1, num_chains * max_links)
+        self.S = wp.zeros(size, dtype=wp.spatial_vector, device=device)
+        self.c = wp.zeros(size, dtype=wp.spatial_vector, device=device)
+        self.p = wp.zeros(size, dtype=wp.spatial_vector, device=device)
+        self.I = wp.zeros(size, dtype=wp.spatial_matrix, device=device)
+        self.U = wp.zeros(size, dtype=wp.spatial_vector, device=device)
+        self.Du = wp.zeros(size, dtype=wp.vec2, device=device)
+        if wp.get_device(device).is_cuda:
+            self.slot_chain, self.slot_link = 1, num_chains
+        else:
+            self.slot_chain, self.slot_link = max_links, 1
+
+    def arrays(self) -> list:
+        """The slot arrays in kernel argument order."""
+        return [self.S, self.c, self.p, self.I, self.U, self.Du]
+
+
+def launch_step_chains(
+    *,
+    model,
+    chain_start: wp.array,
+    scratch: ChainScratch,
+    substeps: int,
+    dt: float,
+    joint_q_in: wp.array,
+    joint_qd_in: wp.array,
+    joint_target_q: wp.array,
+    joint_target_qd: wp.array,
+    joint_f: wp.array,
+    qdd: wp.array,
+    joint_q: wp.array,
+    joint_qd: wp.array,
+    body_q: wp.array,
+    body_qd: wp.array,
+) -> None:
+    """Advance every chain of ``model`` (a Newton Model) by ``substeps`` steps of ``dt`` [s]: reads the state
+    (``joint_q_in``, ``joint_qd_in``) and control, writes ``joint_q``, ``joint_qd`` (may be the inputs),
+    ``body_q`` and ``body_qd``; ``qdd`` [J] is left holding the last substep's accelerations."""
+    wp.launch(
+        step_chains,
+        dim=chain_start.shape[0] - 1,
+        inputs=[chain_start, int(substeps), float(dt), scratch.slot_chain, scratch.slot_link]
+        + [getattr(model, name) for name in _MODEL_INPUTS]
+        + [joint_q_in, joint_qd_in, joint_target_q, joint_target_qd, joint_f],
+        outputs=scratch.arrays() + [qdd, joint_q, joint_qd, body_q, body_qd],
+        device=chain_start.device,
+    )
+
+
+def launch_eval_chain_qdd(
+    *,
+    model,
+    chain_start: wp.array,
+    scratch: ChainScratch,
+    dt: float,
+    joint_q: wp.array,
+    joint_qd: wp.array,
+    joint_target_q: wp.array,
+    joint_target_qd: wp.array,
+    joint_f: wp.array,
+    qdd: wp.array,
+) -> None:
+    """Write into ``qdd`` [J] the joint accelerations of every chain at the given state, with the drive,
+    spring and limit terms implicit over ``dt`` [s] (``dt = 0``: the plain forward dynamics)."""
+    wp.launch(
+        eval_chain_qdd,
+        dim=chain_start.shape[0] - 1,
+        inputs=[chain_start, float(dt), scratch.slot_chain, scratch.slot_link]
+        + [getattr(model, name) for name in _MODEL_INPUTS]
+        + [joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f],
+        outputs=scratch.arrays() + [qdd],
+        device=chain_start.device,
+    )

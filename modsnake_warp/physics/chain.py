@@ -1,0 +1,134 @@
+"""SolverChain: Newton models made of serial chains of revolute joints, stepped by one Warp kernel launch."""
+
+from __future__ import annotations
+
+import newton
+import numpy as np
+import warp as wp
+
+from ..kernels.chain import ChainScratch, launch_eval_chain_qdd, launch_step_chains
+
+# Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
+_UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
+
+
+class ChainModelError(ValueError):
+    """The model is not a set of serial revolute chains this solver can step; the message says what is not."""
+
+
+class SolverChain:
+    """Featherstone's articulated-body algorithm for serial revolute chains, one thread per chain.
+
+    Every articulation of ``model`` must be a serial chain of revolute joints whose first joint hangs from
+    the world (parent -1) and whose joint ``i + 1`` hangs from joint ``i``'s child; nothing else may be in
+    the model (no free bodies, no other joint types, no contacts: they are ignored). :meth:`step` advances
+    ``dt`` in ``substeps`` semi-implicit Euler steps inside one kernel launch, with the PD drive
+    (``joint_target_ke/kd`` towards ``control.joint_target_q/qd``), the passive joint spring and damper and the
+    joint-limit spring (past a limit; the drive stays on, as a servo's would) integrated implicitly, armature
+    on the diagonal, gravity of the chain's world and ``control.joint_f``. Effort and velocity limits and
+    ``state.body_f`` are not applied.
+
+    Args:
+        model: the Newton model.
+        substeps: integration steps per :meth:`step` call [-].
+    """
+
+    def __init__(self, model: newton.Model, substeps: int = 4):
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"SolverChain.substeps: got {substeps!r}, allowed: an integer >= 1")
+        self.model = model
+        self.substeps = substeps
+        self.device = model.device
+        starts = self._chain_starts(model)
+        self.num_chains = len(starts) - 1
+        self.max_links = int(np.max(np.diff(starts))) if self.num_chains else 0
+        self.chain_start = wp.array(starts, dtype=int, device=self.device)
+        self.scratch = ChainScratch(self.num_chains, self.max_links, self.device)
+        self.qdd = wp.zeros(model.joint_dof_count, dtype=float, device=self.device)
+
+    # ------------------------------------------------------------------ model checks
+    @staticmethod
+    def _chain_starts(model) -> np.ndarray:
+        """Joint index where each chain starts (plus the end); raises ChainModelError for other models."""
+        J = model.joint_count
+        if J == 0:
+            raise ChainModelError("SolverChain: the model has no joints, allowed: serial chains of revolute joints")
+        jtype = model.joint_type.numpy()
+        if np.any(jtype != int(newton.JointType.REVOLUTE)):
+            bad = int(np.flatnonzero(jtype != int(newton.JointType.REVOLUTE))[0])
+            raise ChainModelError(
+                f"SolverChain: joint {bad} has type {newton.JointType(int(jtype[bad])).name}, allowed: REVOLUTE only"
+            )
+        if model.body_count != J:
+            raise ChainModelError(
+                f"SolverChain: {model.body_count} bodies for {J} joints, allowed: one body per joint (no free bodies)"
+            )
+        ar = np.arange(J)
+        if not (np.array_equal(model.joint_q_start.numpy()[:J], ar) and np.array_equal(model.joint_qd_start.numpy()[:J], ar)):
+            raise ChainModelError("SolverChain: joint coordinates are not one per joint in order, allowed: revolute chains")
+        starts = model.articulation_start.numpy().astype(np.int64)
+        if starts.size < 2 or starts[0] != 0 or starts[-1] != J:
+            raise ChainModelError("SolverChain: every joint must belong to an articulation (ModelBuilder.add_articulation)")
+        parent, child = model.joint_parent.numpy(), model.joint_child.numpy()
+        for a in range(starts.size - 1):
+            lo, hi = int(starts[a]), int(starts[a + 1])
+            if parent[lo] != -1:
+                raise ChainModelError(f"SolverChain: articulation {a} starts at joint {lo} whose parent is body "
+                                      f"{parent[lo]}, allowed: a chain grounded on the world (parent -1)")
+            for j in range(lo + 1, hi):
+                if parent[j] != child[j - 1]:
+                    raise ChainModelError(
+                        f"SolverChain: joint {j} hangs from body {parent[j]}, allowed: the previous joint's child "
+                        f"{child[j - 1]} (a serial chain)"
+                    )
+        for name, floor in _UNSUPPORTED_BELOW.items():
+            vals = getattr(model, name).numpy()
+            if vals.size and float(vals.min()) < floor:
+                raise ChainModelError(f"SolverChain: model.{name} has {float(vals.min()):g}, allowed: >= {floor:g} "
+                                      "(this solver does not apply it)")
+        return starts
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, state_in, state_out, control, contacts, dt: float) -> None:
+        """Advance ``dt`` [s] from ``state_in`` to ``state_out`` (they may be the same State) in
+        :attr:`substeps` steps; ``contacts`` is ignored (chains have none)."""
+        if control is None:
+            control = self.model.control()  # Newton solvers accept None: no targets, no forces
+            self._default_control = control
+        launch_step_chains(
+            model=self.model,
+            chain_start=self.chain_start,
+            scratch=self.scratch,
+            substeps=self.substeps,
+            dt=dt / self.substeps,
+            joint_q_in=state_in.joint_q,
+            joint_qd_in=state_in.joint_qd,
+            joint_target_q=control.joint_target_q,
+            joint_target_qd=control.joint_target_qd,
+            joint_f=control.joint_f,
+            qdd=self.qdd,
+            joint_q=state_out.joint_q,
+            joint_qd=state_out.joint_qd,
+            body_q=state_out.body_q,
+            body_qd=state_out.body_qd,
+        )
+
+    def eval_qdd(self, state, control, dt: float = 0.0) -> wp.array:
+        """The joint accelerations [rad/s^2] at ``state`` (drive terms implicit over ``dt``; 0 = plain forward
+        dynamics), in :attr:`qdd` [J]. For tests and analysis; :meth:`step` does not need it."""
+        launch_eval_chain_qdd(
+            model=self.model,
+            chain_start=self.chain_start,
+            scratch=self.scratch,
+            dt=dt,
+            joint_q=state.joint_q,
+            joint_qd=state.joint_qd,
+            joint_target_q=control.joint_target_q,
+            joint_target_qd=control.joint_target_qd,
+            joint_f=control.joint_f,
+            qdd=self.qdd,
+        )
+        return self.qdd
+
+    def notify_model_changed(self, flags: int = 0) -> None:
+        """Model arrays are read at every step; nothing is cached to refresh."""

@@ -1,0 +1,232 @@
+"""SolverChain against the Lagrangian NumPy reference (chain_reference.py), Newton's eval_fk and physics."""
+
+from __future__ import annotations
+
+import math
+
+import newton
+import numpy as np
+import pytest
+import torch
+import warp as wp
+from numpy.testing import assert_allclose
+
+from chain_reference import ChainReference, drive_terms
+from modsnake_warp import SnakeSpec
+from modsnake_warp.builder import build_model
+from modsnake_warp.physics import SolverChain
+from modsnake_warp.physics.chain import ChainModelError
+from modsnake_warp.sim import Sim
+
+
+def random_chain_model(rng, links: int, worlds: int, device) -> newton.Model:
+    """Serial chains with random axes, joint anchors (rotated), child offsets, masses and inertias."""
+
+    def rand_quat():
+        q = rng.normal(size=4)
+        return wp.quat(*(q / np.linalg.norm(q)))
+
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    parent, joints = -1, []
+    for j in range(links):
+        link = b.add_link()
+        b.add_shape_box(link, hx=0.05 + 0.05 * rng.random(), hy=0.02, hz=0.03,
+                        cfg=newton.ModelBuilder.ShapeConfig(density=500 + 1000 * rng.random(), has_shape_collision=False))
+        axis = rng.normal(size=3)
+        joints.append(b.add_joint_revolute(
+            parent=parent, child=link,
+            parent_xform=wp.transform(wp.vec3(*(0.1 * rng.normal(size=3))), rand_quat()),
+            child_xform=wp.transform(wp.vec3(*(0.03 * rng.normal(size=3))), rand_quat()),
+            axis=wp.vec3(*(axis / np.linalg.norm(axis))),
+            target_ke=50 + 100 * rng.random(), target_kd=1 + 3 * rng.random(), armature=0.01 * rng.random(),
+            limit_lower=-1.0, limit_upper=1.0, limit_ke=800.0, limit_kd=5.0,
+        ))  # fmt: skip
+        parent = link
+    b.add_articulation(joints)
+    scene = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    scene.replicate(b, copy_count=worlds)
+    return scene.finalize(device=device)
+
+
+def random_inputs(rng, model, spread: float = 1.3):
+    """Random q (some past the limits), qd, targets and joint forces, as NumPy float32 arrays."""
+    J = model.joint_count
+    return {
+        "q": rng.uniform(-spread, spread, J).astype(np.float32),
+        "qd": rng.uniform(-3.0, 3.0, J).astype(np.float32),
+        "target_q": rng.uniform(-1.0, 1.0, J).astype(np.float32),
+        "target_qd": rng.uniform(-0.5, 0.5, J).astype(np.float32),
+        "joint_f": rng.uniform(-0.5, 0.5, J).astype(np.float32),
+    }
+
+
+def kernel_qdd(model, inputs, dt):
+    solver = SolverChain(model, substeps=1)
+    state, control = model.state(), model.control()
+    state.joint_q.assign(inputs["q"])
+    state.joint_qd.assign(inputs["qd"])
+    control.joint_target_q.assign(inputs["target_q"])
+    control.joint_target_qd.assign(inputs["target_qd"])
+    control.joint_f.assign(inputs["joint_f"])
+    return solver.eval_qdd(state, control, dt).numpy().astype(np.float64)
+
+
+def reference_qdd(model, inputs, dt):
+    """Per chain: the Lagrangian reference with the implicit drive terms of ``drive_terms``."""
+    g = model.gravity.numpy()[0].astype(np.float64)
+    starts = model.articulation_start.numpy()
+    out = np.zeros(model.joint_count)
+    f64 = {k: v.astype(np.float64) for k, v in inputs.items()}
+    params = {k: getattr(model, f"joint_{k}").numpy().astype(np.float64)
+              for k in ("target_ke", "target_kd", "limit_lower", "limit_upper", "limit_ke", "limit_kd")}  # fmt: skip
+    for a in range(len(starts) - 1):
+        js = slice(int(starts[a]), int(starts[a + 1]))
+        ref = ChainReference(model, js.start, js.stop - js.start)
+        tau, diag = drive_terms(
+            f64["q"][js], f64["qd"][js], dt, f64["target_q"][js], f64["target_qd"][js], f64["joint_f"][js],
+            params["target_ke"][js], params["target_kd"][js], params["limit_lower"][js], params["limit_upper"][js],
+            params["limit_ke"][js], params["limit_kd"][js],
+        )
+        out[js] = ref.qdd(f64["q"][js], f64["qd"][js], tau, g, diag)
+    return out
+
+
+@pytest.mark.parametrize("dt", [0.0, 0.005])
+def test_accelerations_match_lagrangian_reference_on_random_chains(device, dt):
+    rng = np.random.default_rng(1)
+    model = random_chain_model(rng, links=7, worlds=3, device=device)
+    inputs = random_inputs(rng, model)
+    got, want = kernel_qdd(model, inputs, dt), reference_qdd(model, inputs, dt)
+    assert np.isfinite(want).all() and np.abs(want).max() > 1.0  # a state that exercises the dynamics
+    assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("gain_profile", ["inertia", "uniform"])
+def test_accelerations_match_reference_on_the_snake(device, gain_profile):
+    rng = np.random.default_rng(2)
+    spec = SnakeSpec(n=2, k=6, gain_profile=gain_profile, armature=0.001)
+    model = build_model(spec, 4, device)
+    inputs = random_inputs(rng, model, spread=1.6)
+    for dt in (0.0, 0.005):
+        got, want = kernel_qdd(model, inputs, dt), reference_qdd(model, inputs, dt)
+        assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
+
+
+def test_step_is_semi_implicit_euler_and_writes_newton_body_frames(device):
+    rng = np.random.default_rng(3)
+    model = random_chain_model(rng, links=5, worlds=2, device=device)
+    inputs = random_inputs(rng, model)
+    dt = 0.004
+    qdd = reference_qdd(model, inputs, dt)
+    solver = SolverChain(model, substeps=1)
+    s_in, s_out, control = model.state(), model.state(), model.control()
+    s_in.joint_q.assign(inputs["q"])
+    s_in.joint_qd.assign(inputs["qd"])
+    control.joint_target_q.assign(inputs["target_q"])
+    control.joint_target_qd.assign(inputs["target_qd"])
+    control.joint_f.assign(inputs["joint_f"])
+    solver.step(s_in, s_out, control, None, dt)
+    qd_new = inputs["qd"] + dt * qdd
+    assert_allclose(s_out.joint_qd.numpy(), qd_new, rtol=1e-4, atol=1e-5)
+    assert_allclose(s_out.joint_q.numpy(), inputs["q"] + dt * qd_new, rtol=1e-5, atol=1e-6)
+    fk = model.state()
+    newton.eval_fk(model, s_out.joint_q, s_out.joint_qd, fk)
+    assert_allclose(s_out.body_q.numpy(), fk.body_q.numpy(), atol=2e-6)
+    assert_allclose(s_out.body_qd.numpy(), fk.body_qd.numpy(), atol=2e-5)
+
+
+def test_passive_pendulum_conserves_energy():
+    """Drives off, no damping, no limits hit: a free swinging 6-link chain keeps its energy (semi-implicit Euler
+    drifts little and does not grow at a fine step)."""
+    spec = SnakeSpec(n=1, k=6, gain_profile="uniform", target_ke=1e-9, target_kd=0.0, limit_lower=-10.0,
+                     limit_upper=10.0, gravity_compensation=False, base_pose=(0, 0, 0, 0, 0, 0, 1))  # fmt: skip
+    model = build_model(spec, 1, "cpu")
+    model.joint_target_ke.zero_()
+    solver = SolverChain(model, substeps=10)
+    state, control = model.state(), model.control()
+    state.joint_q.assign(np.full(6, 0.3, dtype=np.float32))
+    ref = ChainReference(model, 0, 6)
+    g = np.array([0.0, 0.0, -9.81])
+
+    def energy():
+        q, qd = state.joint_q.numpy().astype(np.float64), state.joint_qd.numpy().astype(np.float64)
+        height = sum(ref.mass[b] * -(g @ c) for b, (c, *_rest) in enumerate(ref.jacobians(q)))
+        return 0.5 * qd @ ref.mass_matrix(q) @ qd + height
+
+    e0 = energy()
+    swing = []
+    for _ in range(100):  # 2 s at 50 Hz, 10 substeps of 2 ms
+        solver.step(state, state, control, None, 0.02)
+        swing.append(np.abs(state.joint_qd.numpy()).max())
+    assert max(swing) > 1.0  # it really swings
+    scale = sum(ref.mass) * 9.81 * 0.6  # weight x chain length
+    assert abs(energy() - e0) < 0.02 * scale
+
+
+def test_implicit_drive_is_stable_where_explicit_would_not_be():
+    """ke dt^2 / I far above Featherstone's explicit bound (4): the chain still settles on its target."""
+    spec = SnakeSpec(n=2, k=6, gain_profile="uniform", target_ke=2000.0, target_kd=20.0, armature=0.0,
+                     solver="chain", substeps=2)  # fmt: skip
+    sim = Sim(spec, 2, "cpu")
+    assert spec.target_ke * (sim.sim_dt**2) / spec.tip_inertia() > 4.0
+    sim.command.fill_(0.3)
+    for _ in range(150):
+        sim.step()
+    assert torch.isfinite(sim.joint_q).all()
+    assert_allclose(sim.joint_q.numpy(), 0.3, atol=0.01)
+
+
+def test_limits_hold_under_full_speed_targets():
+    spec = SnakeSpec(n=2, k=6, solver="chain", max_target_rate=1e3)
+    sim = Sim(spec, 8, "cpu")
+    g = torch.Generator().manual_seed(0)
+    worst = 0.0
+    for t in range(200):
+        if t % 5 == 0:  # jump between the extremes
+            sim.command.copy_(torch.where(torch.rand(8, spec.dof, generator=g) < 0.5, -10.0, 10.0))
+        sim.step()
+        worst = max(worst, float(sim.joint_q.abs().max()))
+    assert torch.isfinite(sim.joint_q).all()
+    assert worst < spec.limit_upper + 0.05  # the limit spring holds within 3 degrees
+
+
+def test_sim_with_chain_solver_matches_eval_fk_and_fold_frames(device):
+    spec = SnakeSpec(n=2, k=6, solver="chain")
+    sim = Sim(spec, 3, device)
+    sim.command.fill_(0.4)
+    for _ in range(5):
+        sim.step()
+    fk = sim.model.state()
+    newton.eval_fk(sim.model, sim.state_0.joint_q, sim.state_0.joint_qd, fk)
+    assert_allclose(sim.body_q.cpu().numpy().reshape(-1, 7), fk.body_q.numpy(), atol=2e-6)
+    assert float(sim.joint_qd.abs().max()) > 0.1  # it moved
+
+
+def test_refuses_models_that_are_not_serial_revolute_chains():
+    b = newton.ModelBuilder()
+    l0, l1, l2 = b.add_link(), b.add_link(), b.add_link()
+    for link in (l0, l1, l2):
+        b.add_shape_sphere(link, radius=0.05)
+    j0 = b.add_joint_revolute(parent=-1, child=l0, axis=wp.vec3(0.0, 0.0, 1.0))
+    j1 = b.add_joint_revolute(parent=l0, child=l1, axis=wp.vec3(0.0, 0.0, 1.0))
+    j2 = b.add_joint_revolute(parent=l0, child=l2, axis=wp.vec3(0.0, 0.0, 1.0))  # a branch
+    b.add_articulation([j0, j1, j2])
+    with pytest.raises(ChainModelError, match="joint 2 hangs from body 0"):
+        SolverChain(b.finalize(device="cpu"))
+    b = newton.ModelBuilder()
+    link = b.add_link()
+    b.add_shape_sphere(link, radius=0.05)
+    b.add_articulation([b.add_joint_prismatic(parent=-1, child=link)])
+    with pytest.raises(ChainModelError, match="PRISMATIC"):
+        SolverChain(b.finalize(device="cpu"))
+    with pytest.raises(ValueError, match="substeps"):
+        SolverChain(build_model(SnakeSpec(n=1), 1, "cpu"), substeps=0)
+
+
+def test_spec_accepts_chain_and_odd_substeps():
+    spec = SnakeSpec(solver="chain", substeps=3)
+    assert spec.resolved_solver("cpu") == "chain" and spec.resolved_substeps("cpu") == 3
+    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 4
+    sim = Sim(spec, 1, "cpu")
+    sim.step()
+    assert math.isfinite(float(sim.joint_q.sum()))
