@@ -2,11 +2,12 @@
 
 Every configuration runs the default 2x6 snake (W worlds) through the same sequence of random joint targets
 (a new target inside the limits every ``--hold`` control steps, slewed as in training) for ``--steps`` control
-steps from rest, and is compared with a reference run of the same solver at ``--ref-substeps`` substeps:
+steps from rest, and is compared with a reference run at ``--ref-substeps`` substeps of the same solver, or of
+``--ref-solver`` (for example the chain solver against Newton's MuJoCo solver at a fine step):
 max and RMS joint-angle deviation [rad], max tip-position deviation [mm], and whether the run stayed finite.
 The spec's explicit-stability check is bypassed for the coarse Featherstone runs (that is what is measured).
 
-    python benchmarks/substeps.py [--solver featherstone] [--substeps 10 8 6 4] [--ref-substeps 40]
+    python benchmarks/substeps.py [--solver featherstone] [--substeps 10 8 6 4] [--ref-substeps 40] [--ref-solver mujoco]
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ def trajectory(spec, worlds: int, steps: int, hold: int) -> tuple[torch.Tensor, 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--solver", default="featherstone", choices=["featherstone", "mujoco"])
+    p.add_argument("--solver", default="featherstone", choices=["featherstone", "mujoco", "chain"])
+    p.add_argument("--ref-solver", default=None, choices=["featherstone", "mujoco", "chain"],
+                   help="solver of the fine reference run (default: --solver)")
     p.add_argument("--substeps", type=int, nargs="+", default=[10, 8, 6, 4])
     p.add_argument("--ref-substeps", type=int, default=40)
     p.add_argument("--worlds", type=int, default=32)
@@ -50,7 +53,9 @@ def main():
 
     SnakeSpec.check_explicit_stability = lambda self, *a: None  # measure the coarse runs instead of refusing them
     base = SnakeSpec(solver=args.solver)
-    ref_q, ref_tip = trajectory(base.replace(substeps=args.ref_substeps), args.worlds, args.steps, args.hold)
+    ref_solver = args.ref_solver or args.solver
+    ref_spec = base.replace(solver=ref_solver, substeps=args.ref_substeps)
+    ref_q, ref_tip = trajectory(ref_spec, args.worlds, args.steps, args.hold)
     for sub in args.substeps:
         spec = base.replace(substeps=sub)
         try:
@@ -62,7 +67,7 @@ def main():
         dq = (q - ref_q).abs()
         print(json.dumps({
             "solver": args.solver, "substeps": sub, "dt_ms": round(1e3 * spec.control_dt / sub, 3),
-            "reference_substeps": args.ref_substeps, "finite": finite,
+            "reference_solver": ref_solver, "reference_substeps": args.ref_substeps, "finite": finite,
             "max_joint_dev_rad": float(dq.max()) if finite else None,
             "rms_joint_dev_rad": float(dq.pow(2).mean().sqrt()) if finite else None,
             "max_tip_dev_mm": float(1e3 * (tip - ref_tip).norm(dim=-1).max()) if finite else None,

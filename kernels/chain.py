@@ -6,11 +6,17 @@ its precision however far a world sits from the world origin), all in world axes
 ``(w, v_o)`` with ``v_o`` the velocity of the body point at ``o``; force vectors are ``(n_o, f)``. Working in
 one frame means the inward pass adds 6x6 inertias without any frame change.
 
-The PD drive, the passive joint spring/damper and an active limit spring/damper are integrated implicitly:
-with ``qd' = qd + dt qdd`` and ``q' = q + dt qd'`` a joint-space force ``ke (q* - q') + kd (qd* - qd')`` is
-linear in ``qdd``, its ``dt^2 ke + dt kd`` part moves to the diagonal of the mass matrix, which in the ABA is
-the joint's ``D_i`` term beside the armature. The rest (gravity, Coriolis, joint_f) is explicit: semi-implicit
-Euler, as MuJoCo's ``implicitfast`` treats its damping.
+The PD drive, the passive joint spring/damper and an active limit spring/damper are integrated implicitly.
+With ``qd' = qd + dt qdd`` and ``q' = q + dt qd + c dt^2 qdd`` a joint-space force ``ke (q* - q_e) + kd (qd* -
+qd_e)`` evaluated on that step is linear in ``qdd``; its ``qdd`` slope moves to the diagonal of the mass matrix,
+which in the ABA is the joint's ``D_i`` term beside the armature: an implicit drive costs nothing extra. Two
+integrators: ``midpoint`` (c = 1/2, the drive at the step's midpoint: the trapezoidal rule on the stiff linear
+part, second order and A-stable; default) and ``euler`` (c = 1, the drive at the step's end: backward Euler on
+the drive, semi-implicit Euler on the rest, like MuJoCo's ``implicitfast``; first order, damps stiff modes).
+The limit spring always acts at the step's end (it must damp, not ring). Gravity, Coriolis forces and
+``joint_f`` are explicit, taken at the step's start. Measured against Newton's MuJoCo solver at 0.5 ms (2x6
+snake, 4 s of random targets): midpoint at 10 ms steps is within 8 mrad, Euler at 5 ms within 27 mrad, MuJoCo
+at its default 5 ms within 22 mrad of it (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -97,6 +103,7 @@ def chain_accelerations(
     joint_target_qd: wp.array[float],
     joint_f: wp.array[float],
     dt: float,
+    midpoint: float,
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
@@ -150,18 +157,22 @@ def chain_accelerations(
         kd = joint_target_kd[j]
         ks = joint_stiffness[j]
         kv = joint_damping[j]
-        q_pred = q + dt * qd  # q' = q_pred + dt^2 qdd
-        tau = joint_f[j] + ke * (joint_target_q[j] - q_pred) + kd * (joint_target_qd[j] - qd)
-        tau += ks * (joint_rest_q[j] - q_pred) - kv * qd
-        extra = joint_armature[j] + dt * dt * (ke + ks) + dt * (kd + kv)
+        # Drive and passive spring at q + a1 dt qd + a2 dt^2 qdd, velocity qd + b dt qdd: the end of the step
+        # (Euler: 1, 1, 1) or its midpoint (1/2, 1/4, 1/2). The limit spring acts at the end of the step.
+        a1 = 1.0 - 0.5 * midpoint
+        a2 = 1.0 - 0.75 * midpoint
+        q_eval = q + a1 * dt * qd
+        tau = joint_f[j] + ke * (joint_target_q[j] - q_eval) + kd * (joint_target_qd[j] - qd)
+        tau += ks * (joint_rest_q[j] - q_eval) - kv * qd
+        extra = joint_armature[j] + a2 * dt * dt * (ke + ks) + a1 * dt * (kd + kv)
         lo = joint_limit_lower[j]
         hi = joint_limit_upper[j]
         if q < lo or q > hi:
             lim = wp.where(q < lo, lo, hi)
             lke = joint_limit_ke[j]
             lkd = joint_limit_kd[j]
-            tau += lke * (lim - q_pred) - lkd * qd
-            extra += dt * dt * lke + dt * lkd
+            tau += lke * (lim - q - dt * qd) - lkd * qd
+            extra += a1 * dt * dt * lke + dt * lkd
         U = IA * S
         D = wp.dot(S, U) + extra
         u = tau - wp.dot(S, pA)
@@ -176,11 +187,11 @@ def chain_accelerations(
     for i in range(count):
         j = first + i
         slot = slot0 + i * slot_stride
-        a1 = acc + s_c[slot]
+        acc1 = acc + s_c[slot]
         Du = s_Du[slot]
-        x = (Du[1] - wp.dot(s_U[slot], a1)) / Du[0]
+        x = (Du[1] - wp.dot(s_U[slot], acc1)) / Du[0]
         qdd[j] = x
-        acc = a1 + s_S[slot] * x
+        acc = acc1 + s_S[slot] * x
 
 
 @wp.func
@@ -230,6 +241,7 @@ def step_chains(
     chain_start: wp.array[int],
     substeps: int,
     dt: float,
+    midpoint: float,
     slot_chain: int,
     slot_link: int,
     joint_X_p: wp.array[wp.transform],
@@ -283,15 +295,18 @@ def step_chains(
             joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
             joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
             joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt,
+            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
             s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
         )  # fmt: skip
-        # Semi-implicit Euler, the update the implicit drive terms assumed.
+        # The position update the implicit terms assumed: q' = q + dt qd + c dt^2 qdd, c = 1 (semi-implicit
+        # Euler) or 1/2 (implicit midpoint / trapezoid: q' = q + dt (qd + qd') / 2).
+        c2 = 1.0 - 0.5 * midpoint
         for i in range(count):
             j = first + i
-            qd_new = joint_qd[j] + dt * qdd[j]
-            joint_qd[j] = qd_new
-            joint_q[j] = joint_q[j] + dt * qd_new
+            x = qdd[j]
+            qd0 = joint_qd[j]
+            joint_qd[j] = qd0 + dt * x
+            joint_q[j] = joint_q[j] + dt * qd0 + c2 * dt * dt * x
     write_chain_bodies(first, count, joint_X_p, joint_X_c, joint_axis, joint_child, body_com, joint_q, joint_qd,
                        body_q, body_qd)  # fmt: skip
 
@@ -300,6 +315,7 @@ def step_chains(
 def eval_chain_qdd(
     chain_start: wp.array[int],
     dt: float,
+    midpoint: float,
     slot_chain: int,
     slot_link: int,
     joint_X_p: wp.array[wp.transform],
@@ -344,7 +360,7 @@ def eval_chain_qdd(
         joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
         joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
         joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt,
+        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
         s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
     )  # fmt: skip
 
@@ -386,6 +402,7 @@ def launch_step_chains(
     scratch: ChainScratch,
     substeps: int,
     dt: float,
+    midpoint: bool,
     joint_q_in: wp.array,
     joint_qd_in: wp.array,
     joint_target_q: wp.array,
@@ -403,7 +420,7 @@ def launch_step_chains(
     wp.launch(
         step_chains,
         dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, int(substeps), float(dt), scratch.slot_chain, scratch.slot_link]
+        inputs=[chain_start, int(substeps), float(dt), float(midpoint), scratch.slot_chain, scratch.slot_link]
         + [getattr(model, name) for name in _MODEL_INPUTS]
         + [joint_q_in, joint_qd_in, joint_target_q, joint_target_qd, joint_f],
         outputs=scratch.arrays() + [qdd, joint_q, joint_qd, body_q, body_qd],
@@ -417,6 +434,7 @@ def launch_eval_chain_qdd(
     chain_start: wp.array,
     scratch: ChainScratch,
     dt: float,
+    midpoint: bool,
     joint_q: wp.array,
     joint_qd: wp.array,
     joint_target_q: wp.array,
@@ -429,7 +447,7 @@ def launch_eval_chain_qdd(
     wp.launch(
         eval_chain_qdd,
         dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, float(dt), scratch.slot_chain, scratch.slot_link]
+        inputs=[chain_start, float(dt), float(midpoint), scratch.slot_chain, scratch.slot_link]
         + [getattr(model, name) for name in _MODEL_INPUTS]
         + [joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f],
         outputs=scratch.arrays() + [qdd],

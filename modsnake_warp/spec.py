@@ -18,7 +18,7 @@ from .validate import ConfigError
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 GAIN_PROFILES = ("uniform", "inertia")
 AXES = ("x", "y", "z")
-DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 4}
+DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
 
 
 class SpecError(ConfigError):
@@ -55,7 +55,7 @@ class SnakeSpec:
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
     solver: str = "auto"  # "featherstone" | "mujoco" | "chain" (ours) | "auto" (featherstone on CPU, mujoco on CUDA)
-    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 4 chain [-]
+    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain [-]
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 

@@ -97,15 +97,19 @@ class ChainReference:
         return np.linalg.solve(M, tau + self.gravity_force(q, g) - self.bias(q, qd))
 
 
-def drive_terms(q, qd, dt, target_q, target_qd, joint_f, ke, kd, lower, upper, limit_ke, limit_kd):
+def drive_terms(q, qd, dt, target_q, target_qd, joint_f, ke, kd, lower, upper, limit_ke, limit_kd, midpoint=True):
     """(explicit torque [n], diagonal [n]) of the PD drive and limit springs, implicit over ``dt`` (no passive
-    spring/damper): force(q + dt qd + dt^2 qdd, qd + dt qdd) split into its qdd-free part and its qdd slope."""
-    q_pred = q + dt * qd
-    tau = joint_f + ke * (target_q - q_pred) + kd * (target_qd - qd)
-    diag = dt * dt * ke + dt * kd
+    spring/damper). With ``q' = q + dt qd + c dt^2 qdd`` and ``qd' = qd + dt qdd`` (c = 1/2 midpoint, 1 Euler),
+    the drive acts at the step's midpoint ((q + q') / 2, (qd + qd') / 2) or its end (q', qd'); the limit spring
+    at its end. Each force is split into its qdd-free part and its qdd slope."""
+    c = 0.5 if midpoint else 1.0
+    w = 0.5 if midpoint else 1.0  # where in the step the drive acts
+    # drive at q + w (q' - q) = q + w dt qd + w c dt^2 qdd, qd + w dt qdd
+    tau = joint_f + ke * (target_q - (q + w * dt * qd)) + kd * (target_qd - qd)
+    diag = w * c * dt * dt * ke + w * dt * kd
     below, above = q < lower, q > upper
     lim = np.where(below, lower, upper)
     active = below | above
-    tau = tau + np.where(active, limit_ke * (lim - q_pred) - limit_kd * qd, 0.0)
-    diag = diag + np.where(active, dt * dt * limit_ke + dt * limit_kd, 0.0)
+    tau = tau + np.where(active, limit_ke * (lim - q - dt * qd) - limit_kd * qd, 0.0)
+    diag = diag + np.where(active, c * dt * dt * limit_ke + dt * limit_kd, 0.0)
     return tau, diag

@@ -60,8 +60,8 @@ def random_inputs(rng, model, spread: float = 1.3):
     }
 
 
-def kernel_qdd(model, inputs, dt):
-    solver = SolverChain(model, substeps=1)
+def kernel_qdd(model, inputs, dt, integrator="midpoint"):
+    solver = SolverChain(model, substeps=1, integrator=integrator)
     state, control = model.state(), model.control()
     state.joint_q.assign(inputs["q"])
     state.joint_qd.assign(inputs["qd"])
@@ -71,7 +71,7 @@ def kernel_qdd(model, inputs, dt):
     return solver.eval_qdd(state, control, dt).numpy().astype(np.float64)
 
 
-def reference_qdd(model, inputs, dt):
+def reference_qdd(model, inputs, dt, integrator="midpoint"):
     """Per chain: the Lagrangian reference with the implicit drive terms of ``drive_terms``."""
     g = model.gravity.numpy()[0].astype(np.float64)
     starts = model.articulation_start.numpy()
@@ -85,18 +85,18 @@ def reference_qdd(model, inputs, dt):
         tau, diag = drive_terms(
             f64["q"][js], f64["qd"][js], dt, f64["target_q"][js], f64["target_qd"][js], f64["joint_f"][js],
             params["target_ke"][js], params["target_kd"][js], params["limit_lower"][js], params["limit_upper"][js],
-            params["limit_ke"][js], params["limit_kd"][js],
+            params["limit_ke"][js], params["limit_kd"][js], midpoint=integrator == "midpoint",
         )
         out[js] = ref.qdd(f64["q"][js], f64["qd"][js], tau, g, diag)
     return out
 
 
-@pytest.mark.parametrize("dt", [0.0, 0.005])
-def test_accelerations_match_lagrangian_reference_on_random_chains(device, dt):
+@pytest.mark.parametrize("dt,integrator", [(0.0, "midpoint"), (0.005, "midpoint"), (0.005, "euler")])
+def test_accelerations_match_lagrangian_reference_on_random_chains(device, dt, integrator):
     rng = np.random.default_rng(1)
     model = random_chain_model(rng, links=7, worlds=3, device=device)
     inputs = random_inputs(rng, model)
-    got, want = kernel_qdd(model, inputs, dt), reference_qdd(model, inputs, dt)
+    got, want = kernel_qdd(model, inputs, dt, integrator), reference_qdd(model, inputs, dt, integrator)
     assert np.isfinite(want).all() and np.abs(want).max() > 1.0  # a state that exercises the dynamics
     assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
 
@@ -128,7 +128,8 @@ def test_step_is_semi_implicit_euler_and_writes_newton_body_frames(device):
     solver.step(s_in, s_out, control, None, dt)
     qd_new = inputs["qd"] + dt * qdd
     assert_allclose(s_out.joint_qd.numpy(), qd_new, rtol=1e-4, atol=1e-5)
-    assert_allclose(s_out.joint_q.numpy(), inputs["q"] + dt * qd_new, rtol=1e-5, atol=1e-6)
+    # implicit midpoint: q' = q + dt (qd + qd') / 2
+    assert_allclose(s_out.joint_q.numpy(), inputs["q"] + 0.5 * dt * (inputs["qd"] + qd_new), rtol=1e-5, atol=1e-6)
     fk = model.state()
     newton.eval_fk(model, s_out.joint_q, s_out.joint_qd, fk)
     assert_allclose(s_out.body_q.numpy(), fk.body_q.numpy(), atol=2e-6)
@@ -226,7 +227,7 @@ def test_refuses_models_that_are_not_serial_revolute_chains():
 def test_spec_accepts_chain_and_odd_substeps():
     spec = SnakeSpec(solver="chain", substeps=3)
     assert spec.resolved_solver("cpu") == "chain" and spec.resolved_substeps("cpu") == 3
-    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 4
+    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 2
     sim = Sim(spec, 1, "cpu")
     sim.step()
     assert math.isfinite(float(sim.joint_q.sum()))

@@ -9,6 +9,7 @@ import warp as wp
 from ..kernels.chain import ChainScratch, launch_eval_chain_qdd, launch_step_chains
 
 # Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
+INTEGRATORS = ("midpoint", "euler")
 _UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
 
 
@@ -22,20 +23,26 @@ class SolverChain:
     Every articulation of ``model`` must be a serial chain of revolute joints whose first joint hangs from
     the world (parent -1) and whose joint ``i + 1`` hangs from joint ``i``'s child; nothing else may be in
     the model (no free bodies, no other joint types, no contacts: they are ignored). :meth:`step` advances
-    ``dt`` in ``substeps`` semi-implicit Euler steps inside one kernel launch, with the PD drive
-    (``joint_target_ke/kd`` towards ``control.joint_target_q/qd``), the passive joint spring and damper and the
-    joint-limit spring (past a limit; the drive stays on, as a servo's would) integrated implicitly, armature
-    on the diagonal, gravity of the chain's world and ``control.joint_f``. Effort and velocity limits and
-    ``state.body_f`` are not applied.
+    ``dt`` in ``substeps`` steps inside one kernel launch, with the PD drive (``joint_target_ke/kd`` towards
+    ``control.joint_target_q/qd``), the passive joint spring and damper and the joint-limit spring (past a
+    limit; the drive stays on, as a servo's would) integrated implicitly, armature on the diagonal, gravity of
+    the chain's world and ``control.joint_f`` explicitly (see :mod:`modsnake_warp.kernels.chain`). Effort and
+    velocity limits and ``state.body_f`` are not applied.
 
     Args:
         model: the Newton model.
-        substeps: integration steps per :meth:`step` call [-].
+        substeps: integration steps per :meth:`step` call [-]; 2 at 50 Hz control (10 ms) is within 8 mrad of
+            Newton's MuJoCo solver at 0.5 ms on the 2x6 snake (measured; MuJoCo at its default 5 ms: 22 mrad).
+        integrator: ``"midpoint"`` (trapezoidal on the drive, second order) or ``"euler"`` (backward Euler on
+            the drive, first order).
     """
 
-    def __init__(self, model: newton.Model, substeps: int = 4):
+    def __init__(self, model: newton.Model, substeps: int = 2, integrator: str = "midpoint"):
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"SolverChain.substeps: got {substeps!r}, allowed: an integer >= 1")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"SolverChain.integrator: got {integrator!r}, allowed: {INTEGRATORS}")
+        self.integrator = integrator
         self.model = model
         self.substeps = substeps
         self.device = model.device
@@ -101,6 +108,7 @@ class SolverChain:
             scratch=self.scratch,
             substeps=self.substeps,
             dt=dt / self.substeps,
+            midpoint=self.integrator == "midpoint",
             joint_q_in=state_in.joint_q,
             joint_qd_in=state_in.joint_qd,
             joint_target_q=control.joint_target_q,
@@ -121,6 +129,7 @@ class SolverChain:
             chain_start=self.chain_start,
             scratch=self.scratch,
             dt=dt,
+            midpoint=self.integrator == "midpoint",
             joint_q=state.joint_q,
             joint_qd=state.joint_qd,
             joint_target_q=control.joint_target_q,
