@@ -65,12 +65,11 @@ def rigid_inertia(m: float, c: wp.vec3, Ic: wp.mat33) -> wp.spatial_matrix:
 
 
 @wp.func
-def link_frames(
-    T_parent: wp.transform, X_p: wp.transform, X_c: wp.transform, axis: wp.vec3, q: float
-) -> wp.transform:
-    """World frame of a revolute link: parent frame, joint anchor X_p, rotation q about axis, inverse of X_c."""
+def link_frame(T_joint: wp.transform, X_c: wp.transform, axis: wp.vec3, q: float) -> wp.transform:
+    """World frame of a revolute link from its joint's world anchor frame T_joint: rotation q about axis, then
+    the inverse of the child anchor X_c."""
     X_j = wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis, q))
-    return T_parent * X_p * X_j * wp.transform_inverse(X_c)
+    return T_joint * X_j * wp.transform_inverse(X_c)
 
 
 @wp.func
@@ -107,7 +106,8 @@ def chain_accelerations(
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
-    s_I: wp.array[wp.spatial_matrix],
+    s_Ic: wp.array[wp.mat33],
+    s_mc: wp.array[wp.vec4],
     s_U: wp.array[wp.spatial_vector],
     s_Du: wp.array[wp.vec2],
     qdd: wp.array[float],
@@ -123,7 +123,7 @@ def chain_accelerations(
         j = first + i
         b = joint_child[j]
         T_joint = T * joint_X_p[j]
-        T = link_frames(T, joint_X_p[j], joint_X_c[j], joint_axis[j], joint_q[j])
+        T = link_frame(T_joint, joint_X_c[j], joint_axis[j], joint_q[j])
         a_w = wp.quat_rotate(wp.transform_get_rotation(T_joint), joint_axis[j])
         p = wp.transform_get_translation(T_joint) - o
         S = wp.spatial_vector(a_w, wp.cross(p, a_w))
@@ -140,7 +140,8 @@ def chain_accelerations(
         s_S[slot] = S
         s_c[slot] = cross_motion(v, vJ)
         s_p[slot] = cross_force(v, h)
-        s_I[slot] = rigid_inertia(m, c, Ic)
+        s_Ic[slot] = Ic  # the 6x6 inertia is rebuilt inward: 13 floats through memory instead of 36
+        s_mc[slot] = wp.vec4(m, c[0], c[1], c[2])
     # Inward: articulated inertias IA and bias forces pA; D_i carries armature and the implicit drive terms.
     IA = wp.spatial_matrix()
     pA = wp.spatial_vector()
@@ -148,7 +149,8 @@ def chain_accelerations(
         i = count - 1 - r
         j = first + i
         slot = slot0 + i * slot_stride
-        IA = IA + s_I[slot]
+        mc = s_mc[slot]
+        IA = IA + rigid_inertia(mc[0], wp.vec3(mc[1], mc[2], mc[3]), s_Ic[slot])
         pA = pA + s_p[slot]
         S = s_S[slot]
         q = joint_q[j]
@@ -217,7 +219,7 @@ def write_chain_bodies(
         j = first + i
         b = joint_child[j]
         T_joint = T * joint_X_p[j]
-        T = link_frames(T, joint_X_p[j], joint_X_c[j], joint_axis[j], joint_q[j])
+        T = link_frame(T_joint, joint_X_c[j], joint_axis[j], joint_q[j])
         a_w = wp.quat_rotate(wp.transform_get_rotation(T_joint), joint_axis[j])
         qd = joint_qd[j]
         w = w + a_w * qd
@@ -271,7 +273,8 @@ def step_chains(
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
-    s_I: wp.array[wp.spatial_matrix],
+    s_Ic: wp.array[wp.mat33],
+    s_mc: wp.array[wp.vec4],
     s_U: wp.array[wp.spatial_vector],
     s_Du: wp.array[wp.vec2],
     qdd: wp.array[float],
@@ -296,7 +299,7 @@ def step_chains(
             joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
             joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
             joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
-            s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
+            s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
         )  # fmt: skip
         # The position update the implicit terms assumed: q' = q + dt qd + c dt^2 qdd, c = 1 (semi-implicit
         # Euler) or 1/2 (implicit midpoint / trapezoid: q' = q + dt (qd + qd') / 2).
@@ -345,7 +348,8 @@ def eval_chain_qdd(
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
-    s_I: wp.array[wp.spatial_matrix],
+    s_Ic: wp.array[wp.mat33],
+    s_mc: wp.array[wp.vec4],
     s_U: wp.array[wp.spatial_vector],
     s_Du: wp.array[wp.vec2],
     qdd: wp.array[float],
@@ -361,7 +365,7 @@ def eval_chain_qdd(
         joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
         joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
         joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
-        s_S, s_c, s_p, s_I, s_U, s_Du, qdd,
+        s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
     )  # fmt: skip
 
 
@@ -382,7 +386,8 @@ class ChainScratch:
         self.S = wp.zeros(size, dtype=wp.spatial_vector, device=device)
         self.c = wp.zeros(size, dtype=wp.spatial_vector, device=device)
         self.p = wp.zeros(size, dtype=wp.spatial_vector, device=device)
-        self.I = wp.zeros(size, dtype=wp.spatial_matrix, device=device)
+        self.Ic = wp.zeros(size, dtype=wp.mat33, device=device)
+        self.mc = wp.zeros(size, dtype=wp.vec4, device=device)
         self.U = wp.zeros(size, dtype=wp.spatial_vector, device=device)
         self.Du = wp.zeros(size, dtype=wp.vec2, device=device)
         if wp.get_device(device).is_cuda:
@@ -392,7 +397,7 @@ class ChainScratch:
 
     def arrays(self) -> list:
         """The slot arrays in kernel argument order."""
-        return [self.S, self.c, self.p, self.I, self.U, self.Du]
+        return [self.S, self.c, self.p, self.Ic, self.mc, self.U, self.Du]
 
 
 def launch_step_chains(

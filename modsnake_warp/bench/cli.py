@@ -9,7 +9,7 @@ import sys
 from ..validate import ConfigError
 from .envs import ENV_KINDS
 
-SOLVERS = ("featherstone", "mujoco")
+SOLVERS = ("featherstone", "mujoco", "chain")
 
 
 def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bool, training: bool,
@@ -144,7 +144,7 @@ def add_bench_command(sub) -> None:
     b.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     b.add_argument("--worlds", type=_positive_int("--worlds"), nargs="+", default=[256, 1024],
                    help="world counts (default 256 1024; on a GPU try 4096 16384 65536)")
-    b.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="featherstone and/or mujoco (default both)")
+    b.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="any of featherstone, mujoco, chain (default all)")
     b.add_argument("--envs", nargs="*", default=list(ENV_KINDS), help=f"any of {' '.join(ENV_KINDS)} (default all)")
     b.add_argument("--folds", type=_positive_int("--folds"), default=2, help="n of the snake (default 2)")
     b.add_argument("--processes", type=_positive_int("--processes"), nargs="+", default=None,
