@@ -29,7 +29,8 @@ def test_built_wheel_imports_under_namespace(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     (wheel,) = tmp_path.glob("modsnake_warp-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
-    for sub in ("kernels/fold_frames.py", "train/__init__.py", "envs/reuse.py", "usd/rollout.py"):
+    for sub in ("kernels/fold_frames.py", "kernels/chain.py", "train/__init__.py", "envs/reuse.py", "usd/rollout.py",
+                "physics/chain.py"):
         assert f"modsnake_warp/{sub}" in names, sub
     assert not any(n.startswith(("kernels/", "train/")) for n in names), "bare top-level package in the wheel"
     site = tmp_path / "site"
