@@ -102,7 +102,7 @@ def chain_accelerations(
     joint_target_qd: wp.array[float],
     joint_f: wp.array[float],
     dt: float,
-    midpoint: float,
+    scheme: wp.vec3,
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
@@ -159,10 +159,11 @@ def chain_accelerations(
         kd = joint_target_kd[j]
         ks = joint_stiffness[j]
         kv = joint_damping[j]
-        # Drive and passive spring at q + a1 dt qd + a2 dt^2 qdd, velocity qd + b dt qdd: the end of the step
-        # (Euler: 1, 1, 1) or its midpoint (1/2, 1/4, 1/2). The limit spring acts at the end of the step.
-        a1 = 1.0 - 0.5 * midpoint
-        a2 = 1.0 - 0.75 * midpoint
+        # Drive and passive spring at q + a1 dt qd + a2 dt^2 qdd, velocity qd + a1 dt qdd (scheme = a1, a2, c2
+        # with q' = q + dt qd + c2 dt^2 qdd). The limit spring acts at the end of the step, q'.
+        a1 = scheme[0]
+        a2 = scheme[1]
+        c2 = scheme[2]
         q_eval = q + a1 * dt * qd
         tau = joint_f[j] + ke * (joint_target_q[j] - q_eval) + kd * (joint_target_qd[j] - qd)
         tau += ks * (joint_rest_q[j] - q_eval) - kv * qd
@@ -174,7 +175,7 @@ def chain_accelerations(
             lke = joint_limit_ke[j]
             lkd = joint_limit_kd[j]
             tau += lke * (lim - q - dt * qd) - lkd * qd
-            extra += a1 * dt * dt * lke + dt * lkd
+            extra += c2 * dt * dt * lke + dt * lkd
         U = IA * S
         D = wp.dot(S, U) + extra
         u = tau - wp.dot(S, pA)
@@ -243,7 +244,7 @@ def step_chains(
     chain_start: wp.array[int],
     substeps: int,
     dt: float,
-    midpoint: float,
+    scheme: wp.vec3,
     slot_chain: int,
     slot_link: int,
     joint_X_p: wp.array[wp.transform],
@@ -298,12 +299,12 @@ def step_chains(
             joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
             joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
             joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
+            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
             s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
         )  # fmt: skip
-        # The position update the implicit terms assumed: q' = q + dt qd + c dt^2 qdd, c = 1 (semi-implicit
-        # Euler) or 1/2 (implicit midpoint / trapezoid: q' = q + dt (qd + qd') / 2).
-        c2 = 1.0 - 0.5 * midpoint
+        # The position update the implicit terms assumed: q' = q + dt qd + c2 dt^2 qdd (c2 = 1: symplectic
+        # Euler, q' = q + dt qd'; c2 = 1/2: trapezoid, q' = q + dt (qd + qd') / 2).
+        c2 = scheme[2]
         for i in range(count):
             j = first + i
             x = qdd[j]
@@ -318,7 +319,7 @@ def step_chains(
 def eval_chain_qdd(
     chain_start: wp.array[int],
     dt: float,
-    midpoint: float,
+    scheme: wp.vec3,
     slot_chain: int,
     slot_link: int,
     joint_X_p: wp.array[wp.transform],
@@ -364,7 +365,7 @@ def eval_chain_qdd(
         joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
         joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
         joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, midpoint,
+        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
         s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
     )  # fmt: skip
 
@@ -407,7 +408,7 @@ def launch_step_chains(
     scratch: ChainScratch,
     substeps: int,
     dt: float,
-    midpoint: bool,
+    scheme: tuple[float, float, float],
     joint_q_in: wp.array,
     joint_qd_in: wp.array,
     joint_target_q: wp.array,
@@ -425,7 +426,7 @@ def launch_step_chains(
     wp.launch(
         step_chains,
         dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, int(substeps), float(dt), float(midpoint), scratch.slot_chain, scratch.slot_link]
+        inputs=[chain_start, int(substeps), float(dt), wp.vec3(*scheme), scratch.slot_chain, scratch.slot_link]
         + [getattr(model, name) for name in _MODEL_INPUTS]
         + [joint_q_in, joint_qd_in, joint_target_q, joint_target_qd, joint_f],
         outputs=scratch.arrays() + [qdd, joint_q, joint_qd, body_q, body_qd],
@@ -439,7 +440,7 @@ def launch_eval_chain_qdd(
     chain_start: wp.array,
     scratch: ChainScratch,
     dt: float,
-    midpoint: bool,
+    scheme: tuple[float, float, float],
     joint_q: wp.array,
     joint_qd: wp.array,
     joint_target_q: wp.array,
@@ -452,7 +453,7 @@ def launch_eval_chain_qdd(
     wp.launch(
         eval_chain_qdd,
         dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, float(dt), float(midpoint), scratch.slot_chain, scratch.slot_link]
+        inputs=[chain_start, float(dt), wp.vec3(*scheme), scratch.slot_chain, scratch.slot_link]
         + [getattr(model, name) for name in _MODEL_INPUTS]
         + [joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f],
         outputs=scratch.arrays() + [qdd],

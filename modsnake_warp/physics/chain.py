@@ -9,7 +9,13 @@ import warp as wp
 from ..kernels.chain import ChainScratch, launch_eval_chain_qdd, launch_step_chains
 
 # Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
-INTEGRATORS = ("midpoint", "euler")
+# Integrator name -> (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
+# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py).
+SCHEMES = {
+    "midpoint": (0.5, 0.25, 0.5),  # trapezoid on the drive and the positions: second order on the drive
+    "euler": (1.0, 1.0, 1.0),  # backward Euler on the drive, symplectic Euler on the rest
+}
+INTEGRATORS = tuple(SCHEMES)
 _UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
 
 
@@ -108,7 +114,7 @@ class SolverChain:
             scratch=self.scratch,
             substeps=self.substeps,
             dt=dt / self.substeps,
-            midpoint=self.integrator == "midpoint",
+            scheme=SCHEMES[self.integrator],
             joint_q_in=state_in.joint_q,
             joint_qd_in=state_in.joint_qd,
             joint_target_q=control.joint_target_q,
@@ -129,7 +135,7 @@ class SolverChain:
             chain_start=self.chain_start,
             scratch=self.scratch,
             dt=dt,
-            midpoint=self.integrator == "midpoint",
+            scheme=SCHEMES[self.integrator],
             joint_q=state.joint_q,
             joint_qd=state.joint_qd,
             joint_target_q=control.joint_target_q,
