@@ -182,8 +182,9 @@ def chain_accelerations(
         s_U[slot] = U
         s_Du[slot] = wp.vec2(D, u)
         if i > 0:
-            Ia = IA - wp.outer(U, U) / D
-            pA = pA + Ia * s_c[slot] + U * (u / D)
+            inv_D = 1.0 / D
+            Ia = IA - wp.outer(U, U * inv_D)  # one division, not 36
+            pA = pA + Ia * s_c[slot] + U * (u * inv_D)
             IA = Ia
     # Outward: accelerations. Gravity enters as an upward acceleration of the fixed base.
     acc = wp.spatial_vector(wp.vec3(0.0), -gravity)
