@@ -16,7 +16,7 @@ from . import validate as v
 from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
-GAIN_PROFILES = ("uniform", "inertia")
+GAIN_PROFILES = ("uniform", "inertia", "servo")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
 
@@ -46,7 +46,7 @@ class SnakeSpec:
     target_margin: float = 0.05  # targets are clipped this far inside the limits (drives chatter past them) [rad]
     max_target_rate: float = 10.0  # drive targets slew at most this fast; big jumps whip the chain to NaN [rad/s]
     target_ke: float = 200.0  # PD position gain [N m / rad]
-    gain_profile: str = "inertia"  # "uniform": every joint gets target_ke/kd; "inertia": see joint_gains()
+    gain_profile: str = "inertia"  # "uniform": target_ke/kd everywhere; "inertia" / "servo": see joint_gains()
     target_kd: float = 8.0  # PD velocity gain (4 leaves the base joint ringing past 2 s) [N m s / rad]
     limit_ke: float = 1000.0  # joint-limit spring; Newton's 1e4 is unstable at dt 2 ms on the tip link [N m / rad]
     limit_kd: float = 10.0  # joint-limit damper [N m s / rad]
@@ -168,12 +168,14 @@ class SnakeSpec:
         return sum(own + m * ((link - joint) * L + 0.5 * L) ** 2 for link in range(joint, self.dof))
 
     def joint_scales(self) -> list[float]:
-        """Per-joint factor on target_ke, target_kd and armature: 1 everywhere for "uniform"; for "inertia" the
-        joint's carried inertia over the last joint's (roll joints: 1)."""
+        """Per-joint factor on the gains: 1 everywhere for "uniform"; for "inertia" the joint's carried inertia
+        over the last joint's; for "servo" the same with the armature added to both (roll joints: 1)."""
         if self.gain_profile == "uniform":
             return [1.0] * self.dof
-        tip = self.carried_inertia(self.dof - 1)
-        return [1.0 if self.axis_of(j % self.k) == "x" else self.carried_inertia(j) / tip for j in range(self.dof)]
+        extra = self.armature if self.gain_profile == "servo" else 0.0
+        tip = self.carried_inertia(self.dof - 1) + extra
+        return [1.0 if self.axis_of(j % self.k) == "x" else (self.carried_inertia(j) + extra) / tip
+                for j in range(self.dof)]
 
     def joint_gains(self) -> list[tuple[float, float, float]]:
         """(ke, kd, armature) of every joint of the snake.
@@ -184,9 +186,17 @@ class SnakeSpec:
         A fold policy trained standalone then finds the same joint response on every fold of the snake
         (measured: with uniform gains the loaded first fold of a 2x6 snake stalled ~0.1 m from its sub-goals).
         Scaling the armature with the gains keeps Featherstone's explicit drive as stable on every joint as on
-        the last (kd*dt/armature unchanged); scaling the gains alone went NaN at the base.
+        the last (kd*dt/armature unchanged); scaling the gains alone went NaN at the base. The price: the base
+        joint's armature is ~19x the links it carries, so a fold hardly feels what it carries.
+
+        "servo": the armature of a geared servo, ``armature`` at every joint, and ke/kd scaled by carried
+        inertia + armature (a bigger motor near the base, the same bandwidth everywhere). The folds then feel
+        each other; it needs a solver with implicit drives (chain, mujoco).
         """
-        return [(self.target_ke * f, self.target_kd * f, self.armature * f) for f in self.joint_scales()]
+        scales = self.joint_scales()
+        if self.gain_profile == "servo":
+            return [(self.target_ke * f, self.target_kd * f, self.armature) for f in scales]
+        return [(self.target_ke * f, self.target_kd * f, self.armature * f) for f in scales]
 
     def tip_inertia(self) -> float:
         """Smallest inertia a joint drive sees: the last link about its own joint, plus armature [kg m^2]."""

@@ -88,3 +88,20 @@ def test_inertia_gain_profile_scales_with_carried_inertia():
     # A fold's joints scale as the snake's last fold: what makes the standalone policy see the same joints.
     assert s.fold().joint_scales() == scales[6:]
     assert SnakeSpec(gain_profile="uniform").joint_gains() == [(200.0, 8.0, 0.01)] * 12
+
+
+def test_servo_gain_profile_keeps_the_armature_and_scales_the_gains_by_inertia_plus_armature():
+    from reference import link_mass
+
+    s = SnakeSpec(gain_profile="servo", armature=0.05)
+    m, L = link_mass(s), s.link_length
+
+    def carried(j):  # as above: point mass + rod per link beyond the joint, plus the armature
+        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof)) + 0.05
+
+    gains = s.joint_gains()
+    assert all(arm == 0.05 for _, _, arm in gains)  # a geared servo's rotor, the same at every joint
+    assert gains[-1][:2] == (200.0, 8.0)
+    for j in (0, 5, 6, 10):
+        want = carried(j) / carried(s.dof - 1)
+        assert abs(gains[j][0] / 200.0 - want) < 0.03 * want and abs(gains[j][1] / 8.0 - want) < 0.03 * want
