@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import newton
 import numpy as np
 import torch
@@ -26,6 +28,12 @@ class Sim:
     - ``body_q`` [W, D, 7]: link frames in world (px py pz qx qy qz qw);
     - ``fold_base``, ``fold_tip`` [W, n, 7]: each fold's base and tip frame in world (fold i+1's base is fold
       i's tip), refreshed after every step and reset.
+
+    The same buffers as Warp arrays, for kernels of the envs (read-only except ``command_wp``):
+    ``command_wp`` [W*D] float, ``fold_base_wp`` / ``fold_tip_wp`` [W, n] transform, ``joint_q_wp`` /
+    ``joint_qd_wp`` [W*D] and ``body_q_wp`` [W*D] transform (the current state's).
+
+    :meth:`add_post_step` registers a callback run after every :meth:`step` (e.g. a recorder).
 
     The model is built procedurally, or loaded from the USD physics asset ``asset`` (see
     :func:`~modsnake_warp.builder.build_model_from_usd`). One control step (clip the command, ``substeps`` solver steps, fold frames) is captured as one graph where
@@ -70,12 +78,52 @@ class Sim:
         self.fold_tip = wp.to_torch(self._fold_tip).view(W, n, 7)
         self._mask_t = wp.to_torch(self._reset_mask)
         self._update_fold_frames()
+        self._post_step: list[Callable[[Sim], None]] = []
 
         self.graph = None
         if spec.graph_capture:
             with wp.ScopedDevice(self.device), wp.ScopedCapture() as capture:
                 self._control_step()
             self.graph = capture.graph
+
+    # ------------------------------------------------------------------ Warp buffers for kernels
+    @property
+    def command_wp(self) -> wp.array:
+        """Joint targets [W*D] as the caller writes them (the Warp array behind ``command``)."""
+        return self._command
+
+    @property
+    def fold_base_wp(self) -> wp.array:
+        """Each fold's base frame in world [W, n] (behind ``fold_base``)."""
+        return self._fold_base
+
+    @property
+    def fold_tip_wp(self) -> wp.array:
+        """Each fold's tip frame in world [W, n] (behind ``fold_tip``)."""
+        return self._fold_tip
+
+    @property
+    def joint_q_wp(self) -> wp.array:
+        """Joint angles [W*D] of the current state (behind ``joint_q``)."""
+        return self.state_0.joint_q
+
+    @property
+    def joint_qd_wp(self) -> wp.array:
+        """Joint rates [W*D] of the current state (behind ``joint_qd``)."""
+        return self.state_0.joint_qd
+
+    @property
+    def body_q_wp(self) -> wp.array:
+        """Link frames in world [W*D] of the current state (behind ``body_q``)."""
+        return self.state_0.body_q
+
+    # ------------------------------------------------------------------ callbacks
+    def add_post_step(self, callback: Callable[[Sim], None]) -> Callable[[], None]:
+        """Call ``callback(sim)`` after every control step from now on (after the fold frames are refreshed);
+        returns a function that removes it again. Recorders use it to see every control step, also those an env
+        runs several of per action."""
+        self._post_step.append(callback)
+        return lambda: self._post_step.remove(callback)
 
     # ------------------------------------------------------------------ construction
     def _make_solver(self):
@@ -148,6 +196,8 @@ class Sim:
         else:
             with wp.ScopedDevice(self.device):
                 self._control_step()
+        for callback in self._post_step:
+            callback(self)
 
     # ------------------------------------------------------------------ resets
     def reset(self, worlds, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> None:
