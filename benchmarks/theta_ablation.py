@@ -18,9 +18,10 @@ def main():
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--markdown", action="store_true")
     args = p.parse_args()
-    from modsnake_warp.cli import _setup_runtime, evaluate_policy_dir
+    from modsnake_warp.evaluate import evaluate_policy_dir
+    from modsnake_warp.runtime import setup_runtime
 
-    device = _setup_runtime("cpu")
+    device = setup_runtime("cpu")
     rows = []
     for d in args.dirs:
         cfg = json.load(open(f"{d}/config.json"))

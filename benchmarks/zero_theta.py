@@ -23,12 +23,12 @@ def main():
     import torch
 
     from modsnake_warp import SnakeSpec
-    from modsnake_warp.cli import _setup_runtime
     from modsnake_warp.envs import ReuseConfig, ReuseEnv
     from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
     from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.runtime import setup_runtime
 
-    _setup_runtime("cpu")
+    setup_runtime("cpu")
     reuse = ReuseConfig(anchor=args.anchor, segment=args.segment, decimation=args.decimation)
     env = ReuseEnv(SnakeSpec(n=args.folds), load_policy_dir(args.local), reuse=reuse, num_envs=args.episodes,
                    seed=HELD_OUT_SEED)

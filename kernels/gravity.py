@@ -26,9 +26,9 @@ def compensate_gravity(
     pivot = wp.transform_get_translation(X)
     axis = wp.transform_vector(X, joint_axis[first + j])
     tau = float(0.0)
-    for l in range(j, links_per_world):
-        com = wp.transform_point(body_q[first + l], body_com[first + l])
-        tau += wp.dot(axis, wp.cross(com - pivot, body_mass[first + l] * gravity))
+    for link in range(j, links_per_world):
+        com = wp.transform_point(body_q[first + link], body_com[first + link])
+        tau += wp.dot(axis, wp.cross(com - pivot, body_mass[first + link] * gravity))
     joint_f[first + j] = -tau
 
 

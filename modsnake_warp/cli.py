@@ -7,64 +7,26 @@ import json
 import os
 import sys
 
+from .bench.cli import add_bench_command
+from .envs.stages import STAGES
+from .runtime import parse_sets, positive_int, setup_runtime, step_count
+from .usd.cli import add_usd_commands
 from .validate import ConfigError
 
 QUICK = {"num_envs": 64, "iterations": 4, "eval_every": 0, "eval_episodes": 64}
 
 
-def _parse_sets(items) -> dict:
-    """``["reach.init_q_scale=0.5", ...]`` -> nested dict; values parsed as JSON where they parse."""
-    out: dict = {}
-    for item in items or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set: got {item!r}, allowed: KEY=VALUE, e.g. reach.init_q_scale=0.5")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        node = out
-        parts = key.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
-
-
-def _positive_int(flag):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: an integer >= 1") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{flag}: got {value}, allowed: an integer >= 1")
-        return value
-
-    return parse
-
-
-def _setup_runtime(device: str) -> str:
-    import torch
-    import warp as wp
-
-    from .device import resolve_device
-
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise
-    torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
-    return resolve_device(device)
-
-
 def cmd_train(args) -> int:
-    from .training import train_stage
+    from .envs.stages import get_stage
+    from .train.driver import train_stage
 
-    device = _setup_runtime(args.device)
-    if args.stage != "global" and args.local is not None:
+    device = setup_runtime(args.device)
+    entry = get_stage(args.stage)
+    if not entry.needs_local and args.local is not None:
         raise ConfigError("--local: only for 'train global' (the frozen layer-1 policy it reuses)")
     out = args.out or os.path.join("runs", args.stage)
-    if args.stage == "a3c":
-        from .training import train_a3c_stage
+    if entry.trainer == "a3c":
+        from .train.driver import train_a3c_stage
 
         for flag, value in (("--iterations", args.iterations), ("--num-envs", args.num_envs)):
             if value is not None:
@@ -72,30 +34,18 @@ def cmd_train(args) -> int:
                                   "a3c.worlds_per_worker=N / a3c.workers=N")
         if args.resume:
             raise ConfigError("--resume: not supported by a3c yet")
-        train_a3c_stage(out, device=device, overrides=_parse_sets(args.set), seed=args.seed)
+        train_a3c_stage(out, device=device, overrides=parse_sets(args.set), seed=args.seed)
         return 0
-    train_stage(args.stage, out, device=device, overrides=_parse_sets(args.set), seed=args.seed,
+    train_stage(args.stage, out, device=device, overrides=parse_sets(args.set), seed=args.seed,
                 num_envs=args.num_envs, iterations=args.iterations, resume=args.resume, local_dir=args.local)
     return 0
 
 
-def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str, spec_overrides=None) -> dict:
-    """Evaluate the deterministic policy in ``path`` on ``episodes`` held-out goals (see `modsnake eval`)."""
-    from .evaluate import HELD_OUT_SEED, run_episodes
-    from .policy_io import load_policy_dir
-    from .training import policy_env
-
-    pol = load_policy_dir(path, device)
-    spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
-    env = policy_env(pol, spec, episodes, device, HELD_OUT_SEED if seed is None else seed)
-    res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
-    res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)
-    return res
-
-
 def cmd_eval(args) -> int:
-    device = _setup_runtime(args.device)
-    sets = _parse_sets(args.set)
+    from .evaluate import evaluate_policy_dir
+
+    device = setup_runtime(args.device)
+    sets = parse_sets(args.set)
     unknown = sorted(set(sets) - {"spec"})
     if unknown:
         raise ConfigError(f"--set: unknown section(s) {unknown} for eval, allowed: ['spec']")
@@ -112,9 +62,10 @@ def cmd_eval(args) -> int:
 
 
 def cmd_pipeline(args) -> int:
-    from .training import train_global, train_local
+    from .evaluate import evaluate_policy_dir
+    from .train.driver import train_global, train_local
 
-    device = _setup_runtime(args.device)
+    device = setup_runtime(args.device)
     out = args.out
     overrides = dict(QUICK) if args.quick else {}
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
@@ -139,23 +90,10 @@ def cmd_pipeline(args) -> int:
     return 0
 
 
-def _step_count(flag):
-    def parse(text):
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7") from None
-        if not value.is_integer() or value < 1:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7")
-        return int(value)
-
-    return parse
-
-
 def cmd_compare(args) -> int:
     from .compare import CompareConfig, compare, report, run_one
 
-    device = _setup_runtime(args.device)
+    device = setup_runtime(args.device)
     kw = {"budget": args.budget, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
           "seeds": args.seeds, "methods": args.methods, "local_iterations": args.local_iterations,
           "quick": args.quick}
@@ -189,14 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.set_defaults(func=cmd_pipeline)
 
     tr = sub.add_parser("train", help="train one stage from its preset")
-    tr.add_argument("stage", choices=["local", "global", "flat", "a3c"],
-                    help="local = one grounded fold (layer 1); global = theta policy over a frozen local one "
-                         "(layer 2); flat = one policy on all joints (PPO baseline); a3c = the A3C baseline")
+    tr.add_argument("stage", choices=list(STAGES), help="; ".join(f"{s.name} = {s.help}" for s in STAGES.values()))
     tr.add_argument("--local", default=None, metavar="DIR", help="global only: the layer-1 policy directory to reuse")
     tr.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     tr.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
-    tr.add_argument("--num-envs", type=_positive_int("--num-envs"), default=None, help="parallel worlds")
-    tr.add_argument("--iterations", type=_positive_int("--iterations"), default=None, help="PPO iterations")
+    tr.add_argument("--num-envs", type=positive_int("--num-envs"), default=None, help="parallel worlds")
+    tr.add_argument("--iterations", type=positive_int("--iterations"), default=None, help="PPO iterations")
     tr.add_argument("--out", default=None, help="output directory (default runs/STAGE)")
     tr.add_argument("--resume", action="store_true", help="continue from OUT/model.pt for --iterations more")
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -205,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals")
     ev.add_argument("--policy", required=True, help="a directory written by 'modsnake train'")
-    ev.add_argument("--episodes", type=_positive_int("--episodes"), default=1000, help="held-out goals (default 1000)")
+    ev.add_argument("--episodes", type=positive_int("--episodes"), default=1000, help="held-out goals (default 1000)")
     ev.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed)")
     ev.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
@@ -217,26 +153,23 @@ def build_parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="reuse vs flat PPO vs A3C under one env-step budget, over seeds: "
                                         "CSV, steps-to-90%% table and two figures")
     cp.add_argument("--out", default="runs/compare", help="output directory (default runs/compare)")
-    cp.add_argument("--budget", type=_step_count("--budget"), default=None,
+    cp.add_argument("--budget", type=step_count("--budget"), default=None,
                     help="env control steps per method and seed, layer 1 included for reuse (default 1e7)")
-    cp.add_argument("--eval-every", type=_step_count("--eval-every"), default=None,
+    cp.add_argument("--eval-every", type=step_count("--eval-every"), default=None,
                     help="held-out evaluation interval in env steps (default 1e6)")
-    cp.add_argument("--eval-episodes", type=_positive_int("--eval-episodes"), default=None,
+    cp.add_argument("--eval-episodes", type=positive_int("--eval-episodes"), default=None,
                     help="held-out goals per evaluation (default 500)")
     cp.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")
     cp.add_argument("--methods", nargs="+", default=None, help="any of reuse flat a3c (default all three)")
-    cp.add_argument("--local-iterations", type=_positive_int("--local-iterations"), default=None,
+    cp.add_argument("--local-iterations", type=positive_int("--local-iterations"), default=None,
                     help="layer-1 PPO iterations of the reuse method (default: the local preset's)")
-    cp.add_argument("--jobs", type=_positive_int("--jobs"), default=1,
+    cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")
     cp.add_argument("--quick", action="store_true", help="tiny worlds and networks: a smoke test")
     cp.add_argument("--report-only", action="store_true", help="only rebuild the CSV, table and figures")
     cp.add_argument("--only", default=None, help=argparse.SUPPRESS)  # METHOD:SEED, one child run
     cp.set_defaults(func=cmd_compare)
-
-    from .bench.cli import add_bench_command
-    from .usd.cli import add_usd_commands
 
     add_usd_commands(sub)
     add_bench_command(sub)

@@ -21,9 +21,11 @@ import sys
 import time
 from dataclasses import dataclass
 
+from .envs.stages import STAGES, Stage
 from .validate import ConfigError
 
-METHODS = ("reuse", "flat", "a3c")
+#: The compared methods: each is the last stage of its method in the stage table (reuse = layer 1 + layer 2).
+METHODS = tuple(e.compare_method for e in STAGES.values() if e.compare_method)
 #: The success rate whose first crossing the comparison reports (and a lower one beside it).
 TARGET = 0.9
 LOW_TARGET = 0.8
@@ -80,16 +82,32 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 
 # ---------------------------------------------------------------------- one run per method
+class LiveLocal:
+    """The local policy of a layer-1 run while it trains, as a :class:`~modsnake_warp.envs.LocalPolicy`:
+    :attr:`policy` runs the actor set last (an rsl-rl model taking the observation TensorDict)."""
+
+    def __init__(self, reach):
+        self.reach = reach
+        self.actor = None
+
+    def policy(self, x):
+        """Fold actions of fold observations ``x`` [rows, obs_dim] from the current actor."""
+        from tensordict import TensorDict
+
+        return self.actor(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
+
+    def check_fold_matches(self, spec) -> None:
+        """The local stage trains ``spec.fold()`` of this very snake: it always fits."""
+
+
 def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     """Layer 1 (``cfg.local_iterations`` or the preset's iterations) with the whole-task zero-theta probe, then
     layer 2 until the budget is spent."""
-    from tensordict import TensorDict
-
     from .curves import Curve
     from .envs import ReachConfig, ReuseConfig, ReuseEnv
     from .evaluate import HELD_OUT_SEED, run_episodes
     from .spec import SnakeSpec
-    from .training import resolve_preset, train_global, train_local
+    from .train.driver import resolve_preset, train_global, train_local
 
     quick = QUICK_PPO if cfg.quick else {}
     local_its = cfg.local_iterations or (2 if cfg.quick else None)
@@ -104,20 +122,12 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
         raise ConfigError(f"--budget: got {cfg.budget}, allowed: more than layer 1's {local_steps} steps (or a "
                           f"smaller --local-iterations)")
 
-    class LiveLocal:  # the in-training local policy, in the shape ReuseEnv expects of a loaded one
-        reach = ReachConfig.from_dict(local_preset["reach"])
-
-        @staticmethod
-        def check_fold_matches(_spec):
-            return None  # the local stage trains spec.fold() of this very snake
-
-        policy = None
-
-    probe = ReuseEnv(spec, LiveLocal, ReachConfig.from_dict(global_preset["reach"]).held_out(),
+    live = LiveLocal(ReachConfig.from_dict(local_preset["reach"]))
+    probe = ReuseEnv(spec, live, ReachConfig.from_dict(global_preset["reach"]).held_out(),
                      ReuseConfig.from_dict(global_preset["reuse"]), cfg.eval_episodes, device, seed=HELD_OUT_SEED)
 
     def zero_theta_stack(pol):
-        probe.local_policy = lambda x: pol(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
+        live.actor = pol
         return run_episodes(probe, lambda obs: obs["policy"].new_zeros(probe.num_envs, probe.num_actions))
 
     c1 = Curve(cfg.eval_every, cfg.eval_episodes, rewards=False, phase="layer 1 (theta = 0)",
@@ -136,7 +146,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
 
 def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     from .curves import Curve
-    from .training import resolve_preset, train_stage
+    from .train.driver import resolve_preset, train_stage
 
     quick = QUICK_PPO if cfg.quick else {}
     preset = resolve_preset("flat", quick, seed)
@@ -151,8 +161,8 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict
 
 def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     from .curves import Curve
+    from .train.driver import train_a3c_stage
     from .train.presets import merge
-    from .training import train_a3c_stage
 
     overrides = merge(QUICK_A3C, {"a3c": {"total_env_steps": cfg.budget}}) if cfg.quick else \
         {"a3c": {"total_env_steps": cfg.budget}}
@@ -164,7 +174,16 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 
 
-RUNNERS = {"reuse": _run_reuse, "flat": _run_flat, "a3c": _run_a3c}
+def _runner_of(stage: Stage):
+    """How a method is run, from its last stage's entry: over a frozen local policy (layers 1 and 2), one PPO
+    stage, or A3C."""
+    if stage.needs_local:
+        return _run_reuse
+    return _run_flat if stage.trainer == "ppo" else _run_a3c
+
+
+#: Method name -> ``runner(out, cfg, seed, device, say) -> curve dict``.
+RUNNERS = {e.compare_method: _runner_of(e) for e in STAGES.values() if e.compare_method}
 
 
 def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, say=print) -> dict:

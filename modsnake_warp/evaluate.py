@@ -44,3 +44,17 @@ def run_episodes(env, act) -> dict:
         "success_by_goal_distance": bins,
         "final_distance_m": [round(float(x), 6) for x in final],
     }
+
+
+def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str, spec_overrides=None) -> dict:
+    """Evaluate the deterministic policy in ``path`` on ``episodes`` held-out goals (see `modsnake eval`), on its
+    own snake or on one with ``spec_overrides`` (refused if its folds then differ from the trained ones)."""
+    from .envs.stages import policy_env
+    from .policy_io import load_policy_dir
+
+    pol = load_policy_dir(path, device)
+    spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
+    env = policy_env(pol, spec, episodes, device, HELD_OUT_SEED if seed is None else seed)
+    res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
+    res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)
+    return res

@@ -28,7 +28,7 @@ os.environ.setdefault("MODSNAKE_QUIET", "1")
 @pytest.fixture(scope="session")
 def tiny_local_dir(tmp_path_factory):
     """A local fold policy trained for 2 tiny iterations (enough to have real files and weights)."""
-    from modsnake_warp.training import train_local
+    from modsnake_warp.train.driver import train_local
 
     out = str(tmp_path_factory.mktemp("tiny_local"))
     train_local(out, overrides={"num_envs": 16, "iterations": 2, "eval_every": 0, "eval_episodes": 16}, quiet=True)

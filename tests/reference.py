@@ -82,6 +82,6 @@ def gravity_torques(spec, q, g=9.81):
     tau = np.zeros(spec.dof)
     for j, Tj in enumerate(links):
         axis = Tj[:3, :3] @ AXES[spec.axis_of(j % spec.k)]
-        for l in range(j, spec.dof):
-            tau[j] -= axis @ np.cross(com[l] - Tj[:3, 3], weight)
+        for link in range(j, spec.dof):
+            tau[j] -= axis @ np.cross(com[link] - Tj[:3, 3], weight)
     return tau

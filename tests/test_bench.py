@@ -46,7 +46,7 @@ def test_torch_fold_observations_equal_the_kernels(device):
     dist = wp.zeros((W, 3), dtype=float, device=sim.device)
     s = sim.state_0
     launch_compute_fold_observations(
-        fold_base=sim._fold_base, fold_tip=sim._fold_tip, joint_q=s.joint_q, joint_qd=s.joint_qd,
+        fold_base=sim.fold_base_wp, fold_tip=sim.fold_tip_wp, joint_q=s.joint_q, joint_qd=s.joint_qd,
         goal_in_base=wp.from_torch(goal.contiguous(), dtype=wp.vec3), action=wp.from_torch(action), k=4,
         qd_scale=0.1, err_scale=0.03, obs=obs, tip_in_base=tip, dist=dist, device=sim.device)
     mount = wp.to_torch(sim.model.joint_X_p).view(W, spec.dof, 7)[:, 0]

@@ -22,9 +22,9 @@ def _rank_main(rank: int, port: int, out: str) -> None:
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
     from modsnake_warp.envs import FlatEnv
+    from modsnake_warp.train.driver import RANK_SEED_STRIDE, train_stage
     from modsnake_warp.train.flat import PRESET
     from modsnake_warp.train.ppo import PPOTrainer
-    from modsnake_warp.training import RANK_SEED_STRIDE, train_stage
 
     torch.manual_seed(rank)  # different initial weights per rank: the broadcast must make them one
     env = FlatEnv(SnakeSpec(), num_envs=4, seed=RANK_SEED_STRIDE * rank)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 from numpy.testing import assert_allclose
+from reference import chain_frames, gravity_torques, link_mass, transform7_to_matrix
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.builder import build_model
@@ -17,8 +18,6 @@ from modsnake_warp.kernels import (
     launch_express_tips_in_bases,
     launch_fold_points_to_world,
 )
-
-from reference import chain_frames, gravity_torques, link_mass, transform7_to_matrix
 
 SHAPES = [(1, 1), (1, 6), (2, 6), (3, 4), (4, 6)]
 WORLDS = 5

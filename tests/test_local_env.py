@@ -5,13 +5,12 @@ import pytest
 import torch
 import warp as wp
 from numpy.testing import assert_allclose
+from reference import chain_frames, transform7_to_matrix
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.envs import LocalReachEnv, ReachConfig
 from modsnake_warp.kernels.resets import launch_reset_reach_episodes
 from modsnake_warp.kernels.rewards import REWARD_TERMS
-
-from reference import chain_frames, transform7_to_matrix
 
 
 def reference_obs(env, w, action):

@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 import torch
 from numpy.testing import assert_allclose
+from reference import chain_frames
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.envs import ReuseConfig, ReuseEnv
 from modsnake_warp.policy_io import load_policy_dir
 from modsnake_warp.validate import ConfigError
-
-from reference import chain_frames
 
 
 class CountingPolicy(torch.nn.Module):

@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 import torch
+from reference import chain_frames, transform7_to_matrix
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.sim import Sim
-
-from reference import chain_frames, transform7_to_matrix
 
 SOLVERS = ["featherstone", "mujoco"]
 

@@ -77,7 +77,7 @@ def test_inertia_gain_profile_scales_with_carried_inertia():
     # Independent: every link beyond the joint as a point mass at its centre plus a rod of length L (the
     # capsule's own inertia differs from a rod's by terms of order r^2, below 2 % here).
     def carried(j):
-        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof))
+        return sum(m * ((i - j) * L + L / 2) ** 2 + m * L * L / 12 for i in range(j, s.dof))
 
     scales = s.joint_scales()
     assert scales[-1] == 1.0

@@ -128,7 +128,7 @@ def test_cli_rejects_non_positive_counts(capsys):
 
 def test_keep_best_exports_the_best_validated_policy(tmp_path, monkeypatch):
     """With validation success 0.5, 0.9, 0.3 the exported policy is iteration 2's, model.pt the last."""
-    import modsnake_warp.training as training
+    import modsnake_warp.train.driver as training
 
     real = training.run_episodes
     scores = iter([0.5, 0.9, 0.3])

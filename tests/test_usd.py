@@ -16,7 +16,6 @@ import sys
 import numpy as np
 import pytest
 import torch
-
 from pxr import Usd, UsdGeom
 from reference import chain_frames, link_mass, quat_to_matrix
 
@@ -178,7 +177,7 @@ def _world_matrix(prim, t) -> np.ndarray:
 def test_rollout_stage_replays_the_simulator(stage, tmp_path):
     """Each link prim's world transform at time code t is the sim's body pose after t control steps."""
     from modsnake_warp.policy_io import load_policy_dir
-    from modsnake_warp.training import make_env
+    from modsnake_warp.train.driver import make_env
     from modsnake_warp.usd.cli import export_policy_rollout
 
     spec = SnakeSpec()

@@ -4,25 +4,15 @@ from __future__ import annotations
 
 import copy
 
+from modsnake_warp.envs.stages import get_stage
 from modsnake_warp.validate import ConfigError, boolean, int_at_least
 
-STAGES = ("local", "global", "flat", "a3c")
 FREE = ("spec", "reach", "reuse", "a3c")  # sections validated by their dataclasses, not by the preset's keys
 
 
 def load_preset(stage: str) -> dict:
-    """A deep copy of the preset of ``stage`` (one of :data:`STAGES`)."""
-    if stage not in STAGES:
-        raise ConfigError(f"preset: got {stage!r}, allowed: {STAGES}")
-    if stage == "local":
-        from .local import PRESET
-    elif stage == "global":
-        from .global_reuse import PRESET
-    elif stage == "flat":
-        from .flat import PRESET
-    elif stage == "a3c":
-        from .a3c import PRESET
-    return copy.deepcopy(PRESET)
+    """A deep copy of the preset of ``stage`` (a name in :data:`modsnake_warp.envs.stages.STAGES`)."""
+    return copy.deepcopy(get_stage(stage, "preset").preset)
 
 
 def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:

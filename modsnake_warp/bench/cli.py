@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
+from ..runtime import positive_int, setup_runtime
 from ..validate import ConfigError
 from .envs import ENV_KINDS
 
@@ -105,9 +105,7 @@ def format_report(res: dict) -> str:
 
 
 def cmd_bench(args) -> int:
-    from ..cli import _setup_runtime
-
-    device = _setup_runtime(args.device)
+    device = setup_runtime(args.device)
     bad = [e for e in args.envs if e not in ENV_KINDS]
     if bad:
         raise ConfigError(f"--envs: got {bad}, allowed: any of {list(ENV_KINDS)}")
@@ -137,17 +135,15 @@ def cmd_bench(args) -> int:
 
 def add_bench_command(sub) -> None:
     """Register `modsnake bench` on the CLI's subparsers."""
-    from ..cli import _positive_int
-
     b = sub.add_parser("bench", help="throughput: raw sim, local / reuse / flat envs, fold kernels vs torch, "
                                      "plain MuJoCo on CPU, training; a profile of one env step")
     b.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
-    b.add_argument("--worlds", type=_positive_int("--worlds"), nargs="+", default=[256, 1024],
+    b.add_argument("--worlds", type=positive_int("--worlds"), nargs="+", default=[256, 1024],
                    help="world counts (default 256 1024; on a GPU try 4096 16384 65536)")
     b.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="any of featherstone, mujoco, chain (default all)")
     b.add_argument("--envs", nargs="*", default=list(ENV_KINDS), help=f"any of {' '.join(ENV_KINDS)} (default all)")
-    b.add_argument("--folds", type=_positive_int("--folds"), default=2, help="n of the snake (default 2)")
-    b.add_argument("--processes", type=_positive_int("--processes"), nargs="+", default=None,
+    b.add_argument("--folds", type=positive_int("--folds"), default=2, help="n of the snake (default 2)")
+    b.add_argument("--processes", type=positive_int("--processes"), nargs="+", default=None,
                    help="worker-process counts for the envs (CPU; default 1 2 on a machine with 2+ cores)")
     b.add_argument("--seconds", type=float, default=2.0, help="timed seconds per point (default 2)")
     b.add_argument("--no-mujoco", action="store_true", help="skip the plain MuJoCo reference (CPU only anyway)")

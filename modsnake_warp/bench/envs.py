@@ -6,65 +6,40 @@ import time
 
 import torch
 
+from ..envs.stages import STAGES, build_env, random_local_policy
 from .timing import rate
 
-ENV_KINDS = ("sim", "local", "reuse", "flat")
-
-
-class RandomLocal:
-    """An untrained local policy of the local preset's shape, standing in for a trained one: ReuseEnv's
-    inference cost depends on the network's size, not on its weights."""
-
-    def __init__(self, spec, device: str):
-        from ..envs import ReachConfig
-        from ..kernels.observations import fold_obs_dim
-        from ..train.presets import load_preset
-
-        preset = load_preset("local")
-        self.reach = ReachConfig.from_dict(preset["reach"])
-        hidden, layers, last = preset["runner"]["actor"]["hidden_dims"], [], fold_obs_dim(spec.k)
-        for h in hidden:
-            layers += [torch.nn.Linear(last, h), torch.nn.ELU()]
-            last = h
-        torch.manual_seed(0)
-        self.policy = torch.nn.Sequential(*layers, torch.nn.Linear(last, spec.k)).to(device).eval().requires_grad_(False)
-
-    def check_fold_matches(self, spec) -> None:
-        """Any fold fits an untrained policy of the right size."""
-
-
-#: The training stage whose env each benchmarked kind is.
-STAGE_OF = {"local": "local", "reuse": "global", "flat": "flat"}
+#: What `modsnake bench --envs` can time: the raw sim, and each stage's env that has a bench name.
+ENV_KINDS = ("sim", *(e.bench_kind for e in STAGES.values() if e.bench_kind))
+#: The training stage whose env each benchmarked kind is (from the stage table).
+STAGE_OF = {e.bench_kind: name for name, e in STAGES.items() if e.bench_kind}
 
 
 def make_bench_env(kind: str, spec, worlds: int, device: str, local=None, processes: int = 1):
     """The object ``kind`` benchmarks: a Sim (with random fixed targets) or an env with default configs; with
     ``processes`` > 1 (CPU, envs only) the env's worlds split over that many worker processes."""
-    from ..envs import FlatEnv, LocalReachEnv, ReuseEnv
     from ..sim import Sim
     from .mujoco_ref import random_targets
 
-    if processes > 1:
-        from ..envs.multiproc import EnvFactory, ProcessVecEnv
-
-        if kind not in STAGE_OF:
-            raise ValueError(f"bench: --processes applies to {sorted(STAGE_OF)}, not {kind!r}")
-        fold_spec = spec.fold() if kind == "local" else spec
-        factory = EnvFactory(STAGE_OF[kind], fold_spec.to_dict(), {"reach": {}, "reuse": {}}, 0,
-                             random_local=kind == "reuse")
-        return ProcessVecEnv(factory, worlds, processes)
-
+    if processes > 1 and kind not in STAGE_OF:
+        raise ValueError(f"bench: --processes applies to {sorted(STAGE_OF)}, not {kind!r}")
     if kind == "sim":
         sim = Sim(spec, worlds, device)
         sim.command.copy_(torch.as_tensor(random_targets(spec, worlds), dtype=sim.command.dtype))
         return sim
-    if kind == "local":
-        return LocalReachEnv(spec.fold(), num_envs=worlds, device=device)
-    if kind == "reuse":
-        return ReuseEnv(spec, local or RandomLocal(spec, device), num_envs=worlds, device=device)
-    if kind == "flat":
-        return FlatEnv(spec, num_envs=worlds, device=device)
-    raise ValueError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
+    if kind not in STAGE_OF:
+        raise ValueError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
+    entry = STAGES[STAGE_OF[kind]]
+    stage_spec = entry.spec_of(spec)
+    defaults = {"reach": {}, "reuse": {}}  # every env with its default task
+    if processes > 1:
+        from ..envs.multiproc import EnvFactory, ProcessVecEnv
+
+        factory = EnvFactory(entry.name, stage_spec.to_dict(), defaults, 0, random_local=entry.needs_local)
+        return ProcessVecEnv(factory, worlds, processes)
+    if entry.needs_local:
+        local = local or random_local_policy(spec, device)
+    return build_env(entry.name, stage_spec, defaults, worlds, device, 0, local)
 
 
 def env_rate(obj, seconds: float, sync) -> float:
@@ -114,9 +89,9 @@ def fold_kernels_vs_torch(spec, worlds: int, device: str, seconds: float, sync) 
     def kernels(count):
         for _ in range(count):
             launch_eval_fold_frames(body_q=s.body_q, joint_X_p=sim.model.joint_X_p, k=k, link_length=spec.link_length,
-                                    fold_base=sim._fold_base, fold_tip=sim._fold_tip, device=wd)
+                                    fold_base=sim.fold_base_wp, fold_tip=sim.fold_tip_wp, device=wd)
             launch_compute_fold_observations(
-                fold_base=sim._fold_base, fold_tip=sim._fold_tip, joint_q=s.joint_q, joint_qd=s.joint_qd,
+                fold_base=sim.fold_base_wp, fold_tip=sim.fold_tip_wp, joint_q=s.joint_q, joint_qd=s.joint_qd,
                 goal_in_base=goal_wp, action=action_wp, k=k, qd_scale=0.1, err_scale=0.03, obs=obs,
                 tip_in_base=tip, dist=dist, device=wd)
 
@@ -142,14 +117,14 @@ def training_rate(stage: str, device: str, iterations: int = 3, local=None) -> d
     """Env steps/s of ``stage``'s PPO preset ("local" or "global") including the PPO update, over
     ``iterations`` iterations after one warm-up iteration; with the collect / learn split."""
     from ..spec import SnakeSpec
+    from ..train.driver import make_env, resolve_preset, stage_spec
     from ..train.ppo import PPOTrainer
-    from ..training import make_env, resolve_preset, stage_spec
 
     preset = resolve_preset(stage, {})
     spec = stage_spec(stage, preset)
     config = {"reach": preset["reach"], "reuse": preset.get("reuse", {})}
-    if stage == "global":
-        local = local or RandomLocal(SnakeSpec.from_dict(preset["spec"]), device)
+    if STAGES[stage].needs_local:
+        local = local or random_local_policy(SnakeSpec.from_dict(preset["spec"]), device)
     env = make_env(stage, spec, config, preset["num_envs"], device, 0, local)
     trainer = PPOTrainer(env, preset["runner"], log_dir=None, device=device)
     trainer.learn(1)

@@ -24,7 +24,7 @@ def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
     launch_reset_reach_episodes(
         done=env._done, seed=env.seed, axes=env._axes, link_length=env.spec.link_length, goal_range=goal_range,
         init_range=init_range, joint_X_p=s.model.joint_X_p, near=(env.cfg.near_goal_fraction, env.cfg.near_goal_radius),
-        episode=env._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
+        episode=env._episode, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp, command=s.command_wp,
         joint_target=s.control.joint_target_q, goal_in_base=goal_in_mount, goal_world=env._goal_world,
         action=env._action, prev_action=env._prev_action, device=s.device,
     )

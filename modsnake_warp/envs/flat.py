@@ -7,8 +7,8 @@ import torch
 from ..kernels.rewards import REWARD_TERMS
 from ..kernels.targets import launch_apply_fold_actions
 from ..spec import SnakeSpec
+from .base import SnakeReachBase
 from .config import ReachConfig
-from .reuse import SnakeReachBase
 
 
 class FlatEnv(SnakeReachBase):
@@ -31,7 +31,7 @@ class FlatEnv(SnakeReachBase):
         # The clipped action is written back into the theta buffer: the observation's previous-action slot.
         launch_apply_fold_actions(
             raw_action=self._theta, clip=c.action_clip, scale=c.action_scale, low=self.spec.target_low,
-            high=self.spec.target_high, delta=c.action_mode == "delta", action=self._theta, command=s._command,
+            high=self.spec.target_high, delta=c.action_mode == "delta", action=self._theta, command=s.command_wp,
             device=s.device,
         )
         s.step()

@@ -74,7 +74,7 @@ class LocalReachEnv(ReachEpisodes, VecEnv):
         launch_apply_fold_actions(
             raw_action=self._raw_action, clip=self.cfg.action_clip, scale=self.cfg.action_scale,
             low=self.spec.target_low, high=self.spec.target_high, delta=self.cfg.action_mode == "delta",
-            action=self._action, command=self.sim._command, device=self.sim.device,
+            action=self._action, command=self.sim.command_wp, device=self.sim.device,
         )
         self.sim.step()
         self._observe()
@@ -92,7 +92,7 @@ class LocalReachEnv(ReachEpisodes, VecEnv):
     def _observe(self) -> None:
         s = self.sim
         launch_compute_fold_observations(
-            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
+            fold_base=s.fold_base_wp, fold_tip=s.fold_tip_wp, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp,
             goal_in_base=self._goal, action=self._action, k=self.spec.k, qd_scale=self.cfg.qd_scale,
             err_scale=self.cfg.err_scale, obs=self._obs, tip_in_base=self._tip, dist=self._dist, device=s.device,
         )

@@ -24,7 +24,7 @@ SEED_STRIDE = 7919  # seeds of the sub-envs: distinct goal streams per process
 
 @dataclass
 class EnvFactory:
-    """Picklable recipe of a training env: ``make_env(stage, spec, config, num_envs, "cpu", seed, local)`` in the
+    """Picklable recipe of a training env: ``build_env(stage, spec, config, num_envs, "cpu", seed, local)`` in the
     worker, the frozen local policy loaded there from ``local_dir`` (or an untrained one of the local preset's
     size with ``random_local``, for benchmarks)."""
 
@@ -39,25 +39,21 @@ class EnvFactory:
     def __call__(self, num_envs: int, rank: int):
         from ..policy_io import load_policy_dir
         from ..spec import SnakeSpec
-        from ..training import make_env
+        from .stages import build_env, random_local_policy
 
         spec = SnakeSpec.from_dict(self.spec)
         local = None
         if self.local_dir is not None:
             local = load_policy_dir(self.local_dir, "cpu")
         elif self.random_local:
-            from ..bench.envs import RandomLocal
-
-            local = RandomLocal(spec, "cpu")
-        return make_env(self.stage, spec, self.config, num_envs, "cpu", self.seed + SEED_STRIDE * rank, local)
+            local = random_local_policy(spec, "cpu")
+        return build_env(self.stage, spec, self.config, num_envs, "cpu", self.seed + SEED_STRIDE * rank, local)
 
 
 def _worker(factory: EnvFactory, num_envs: int, rank: int, conn) -> None:
-    import warp as wp
+    from ..runtime import quiet_runtime
 
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
+    quiet_runtime()
     try:
         env = factory(num_envs, rank)
         conn.send(("ready", {"obs_dim": env.get_observations()["policy"].shape[1], "num_actions": env.num_actions,

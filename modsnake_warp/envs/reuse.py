@@ -4,95 +4,15 @@ from __future__ import annotations
 
 import torch
 import warp as wp
-from rsl_rl.env import VecEnv
 
-from ..kernels.observations import (
-    fold_obs_dim,
-    global_obs_dim,
-    launch_compute_fold_observations,
-    launch_compute_global_observations,
-)
+from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
 from ..kernels.targets import launch_apply_fold_actions
 from ..kernels.theta import launch_decode_theta, launch_modulate_local_actions
-from ..sim import Sim
 from ..spec import SnakeSpec
 from ..validate import ConfigError
+from .base import SnakeReachBase
 from .config import ReachConfig, ReuseConfig
-from .episodes import ReachEpisodes, start_episodes
-from .local_reach import AXIS_CODE
-
-
-class SnakeReachBase(ReachEpisodes, VecEnv):
-    """Shared part of the n-fold reach envs: the sim, goals at reachable tips, resets, the global observation
-    and the global reward (last tip to goal). Subclasses define the action and call :meth:`_control_step`."""
-
-    def __init__(self, spec: SnakeSpec, task: ReachConfig, num_envs: int, device: str, seed: int,
-                 theta_per_fold: int):
-        self.spec, self.cfg, self.seed = spec, task, int(seed)
-        self.sim = Sim(spec, num_envs, device)
-        self.num_envs = num_envs
-        self.device = self.sim.joint_q.device
-        W, n, k, D = num_envs, spec.n, spec.k, spec.dof
-        wd = self.sim.device
-        self._P = theta_per_fold
-        self.obs_dim = global_obs_dim(n, k, theta_per_fold)
-        self._axes = wp.array([AXIS_CODE[spec.axis_of(j % k)] for j in range(D)], dtype=wp.int32, device=wd)
-        self._theta = wp.zeros(W * n * theta_per_fold, dtype=float, device=wd)
-        self._prev_theta = wp.zeros_like(self._theta)
-        self._action = wp.zeros(W * D, dtype=float, device=wd)
-        self._prev_action = wp.zeros_like(self._action)
-        self._goal_mount = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
-        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
-        self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
-        self._dist = wp.zeros((W, 1), dtype=float, device=wd)
-        self._prev_dist = wp.zeros((W, 1), dtype=float, device=wd)
-        self._reward = wp.zeros((W, 1), dtype=float, device=wd)
-        self._terms = wp.zeros((W, 1, len(REWARD_TERMS)), dtype=float, device=wd)
-        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
-        self._done = wp.zeros(W, dtype=wp.int32, device=wd)
-        self.obs = wp.to_torch(self._obs)
-        self.theta = wp.to_torch(self._theta).view(W, n * theta_per_fold)
-        self.dist = wp.to_torch(self._dist).view(W)
-        self.prev_dist = wp.to_torch(self._prev_dist).view(W)
-        self.reward = wp.to_torch(self._reward).view(W)
-        self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
-        self.done_flags = wp.to_torch(self._done)
-        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
-
-    def goal_in_mount(self) -> torch.Tensor:
-        """Global goals in the mount (fold 0's base) frame [num_envs, 3]."""
-        return wp.to_torch(self._goal_mount).view(self.num_envs, 3)
-
-    # ------------------------------------------------------------------ internals
-    def _observe_global(self) -> None:
-        s = self.sim
-        launch_compute_global_observations(
-            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
-            goal_world=self._goal_world, theta=self._theta, qd_scale=self.cfg.qd_scale,
-            err_scale=self.cfg.err_scale, obs=self._obs, dist=self._dist, device=s.device,
-        )
-
-    def _global_reward(self) -> None:
-        c = self.cfg
-        launch_compute_reach_rewards(
-            dist=self._dist, action=self._theta, k=self.spec.n * self._P, w_distance=c.w_distance,
-            w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
-            w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_theta,
-            reward=self._reward, terms=self._terms, device=self.sim.device,
-        )
-
-    def _reset(self, mask: torch.Tensor) -> None:
-        start_episodes(self, mask, self._goal_mount)
-        self.theta[mask] = 0.0
-        wp.to_torch(self._prev_theta).view(self.num_envs, -1)[mask] = 0.0
-        self._on_reset(mask)
-        self._observe_global()
-        self.prev_dist[mask] = self.dist[mask]
-        self.episode_length_buf[mask] = 0
-
-    def _on_reset(self, mask: torch.Tensor) -> None:
-        """Hook for subclasses: per-world state to clear on reset."""
 
 
 class ReuseEnv(SnakeReachBase):
@@ -167,7 +87,7 @@ class ReuseEnv(SnakeReachBase):
             launch_apply_fold_actions(
                 raw_action=self._raw_action, clip=lc.action_clip, scale=lc.action_scale, low=self.spec.target_low,
                 high=self.spec.target_high, delta=lc.action_mode == "delta", action=self._action,
-                command=s._command, device=s.device,
+                command=s.command_wp, device=s.device,
             )
             s.step()
             self._observe_local()
@@ -191,7 +111,7 @@ class ReuseEnv(SnakeReachBase):
     def _decode_theta(self, raw: wp.array) -> None:
         r = self.reuse
         launch_decode_theta(
-            raw_theta=raw, fold_base=self.sim._fold_base, goal_world=self._goal_world, k=self.spec.k,
+            raw_theta=raw, fold_base=self.sim.fold_base_wp, goal_world=self._goal_world, k=self.spec.k,
             has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
             gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
@@ -201,7 +121,7 @@ class ReuseEnv(SnakeReachBase):
     def _observe_local(self) -> None:
         s, lc = self.sim, self.local_cfg
         launch_compute_fold_observations(
-            fold_base=s._fold_base, fold_tip=s._fold_tip, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd,
+            fold_base=s.fold_base_wp, fold_tip=s.fold_tip_wp, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp,
             goal_in_base=self._subgoal, action=self._action, k=self.spec.k, qd_scale=lc.qd_scale,
             err_scale=lc.err_scale, obs=self._local_obs, tip_in_base=self._tip_in_base, dist=self._sub_dist,
             device=s.device,

@@ -1,8 +1,8 @@
 """``modsnake export-asset`` and ``modsnake export-usd``: the USD asset, and rollouts of a policy as USD.
 
 :func:`record_rollout` steps an environment and records arrays; :mod:`.rollout` turns them into a stage.
-Which environment a policy runs in comes from its stage through :data:`ROLLOUT_ENVS`, a dict from stage name
-to env factory: a new stage (layer 2, the flat baseline) plugs in by adding an entry.
+Which environment a policy runs in comes from its stage's entry in :data:`~modsnake_warp.envs.stages.STAGES`:
+a new stage plugs in there.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..envs.stages import STAGES
+from ..runtime import setup_runtime
 from ..validate import ConfigError
 
 #: Defaults of ``modsnake export-usd`` (also used by ``modsnake pipeline``).
@@ -21,40 +23,27 @@ DEFAULT_ENVS = 4
 DEFAULT_SECONDS = 4.0
 
 
-def make_local_env(spec, pol, num_envs: int, device: str, seed: int):
-    """Layer 1: ``num_envs`` grounded folds reaching goals (:class:`~modsnake_warp.envs.LocalReachEnv`).
+def stage_env(spec, pol, num_envs: int, device: str, seed: int, *, stage: str):
+    """The env a rollout of ``stage`` steps: a policy directory's own (as ``modsnake eval`` builds it, the frozen
+    local policy of layer 2 from ``DIR/local``), or, for random actions (``pol`` None), the stage's default task
+    where :attr:`~modsnake_warp.envs.stages.Stage.random_rollout` allows it."""
+    from ..envs.stages import build_env, get_stage, policy_env
 
-    ``pol`` is the loaded policy directory or None for random actions (then the default task).
-    """
-    from ..envs import LocalReachEnv, ReachConfig
-    from ..training import policy_env
-
+    entry = get_stage(stage)
     if pol is not None:
-        return policy_env(pol, spec, num_envs, device, seed)
-    return LocalReachEnv(spec, ReachConfig(), num_envs, device, seed=seed)
+        return policy_env(pol, spec, num_envs, device, seed, n_flag=None if entry.fold_only else "--folds")
+    if not entry.random_rollout:
+        randoms = [name for name, e in STAGES.items() if e.random_rollout]
+        raise ConfigError(f"--stage: '{stage}' needs --policy (a trained {stage} policy directory); "
+                          f"allowed with --random: {randoms}")
+    return build_env(stage, spec, {"reach": {}}, num_envs, device, seed)
 
 
-def snake_env_factory(stage: str) -> Callable:
-    """Factory of layer 2 (the frozen local policy from ``DIR/local`` on every fold) or the flat baseline:
-    the n-fold snake, built as ``modsnake eval`` builds it."""
-
-    def make(spec, pol, num_envs: int, device: str, seed: int):
-        from ..training import policy_env
-
-        if pol is None:
-            raise ConfigError(f"--stage: '{stage}' needs --policy (a trained {stage} policy directory); "
-                              "allowed with --random: ['local']")
-        return policy_env(pol, spec, num_envs, device, seed, n_flag="--folds")
-
-    return make
-
-
-#: Stage name -> ``factory(spec, policy_dir_or_None, num_envs, device, seed) -> env``. The env must offer
-#: ``get_observations()`` (a TensorDict with group "policy"), ``step(actions)``, ``num_envs``, ``num_actions``,
-#: ``spec`` (the simulated snake), ``sim`` (a :class:`~modsnake_warp.sim.Sim` it steps through ``sim.step``)
-#: and ``goal_world()`` [E, 3].
-ROLLOUT_ENVS: dict[str, Callable] = {
-    "local": make_local_env, "global": snake_env_factory("global"), "flat": snake_env_factory("flat")}
+#: The stages a rollout can be exported of (from the stage table). Their envs offer ``get_observations()``
+#: (a TensorDict with group "policy"), ``step(actions)``, ``num_envs``, ``num_actions``, ``spec`` (the simulated
+#: snake), ``sim`` (a :class:`~modsnake_warp.sim.Sim`, recorded through its post-step callbacks) and
+#: ``goal_world()`` [E, 3].
+ROLLOUT_ENVS: tuple[str, ...] = tuple(name for name, e in STAGES.items() if e.rollout)
 
 
 @dataclass
@@ -67,18 +56,6 @@ class Recording:
     control_hz: float  # [Hz]
     stage: str  # which env produced it ("local", ...)
     seed: int  # goal stream seed
-
-
-def _setup_runtime(device: str) -> str:
-    import torch
-    import warp as wp
-
-    from ..device import resolve_device
-
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
-    return resolve_device(device)
 
 
 def rollout_steps(seconds, control_hz: float) -> int:
@@ -114,24 +91,20 @@ def record_rollout(env, act: Callable, steps: int) -> tuple[np.ndarray, np.ndarr
     """Run ``env`` with ``act(obs) -> actions`` for ``steps`` control steps; record link poses and goals.
 
     Returns ``(link_poses [steps+1, E, D, 7], goals [steps+1, E, 3])``: index 0 the state before the first
-    control step, index t the state right after control step t. Frames are taken inside ``env.sim.step``, so
-    an env that runs several control steps per action (layer 2's decimation) is recorded at the control rate,
-    and the last frame of an episode shows its final pose and goal (the env's reset comes after it).
+    control step, index t the state right after control step t. Frames are taken by a post-step callback of
+    ``env.sim`` (:meth:`~modsnake_warp.sim.Sim.add_post_step`), so an env that runs several control steps per
+    action (layer 2's decimation) is recorded at the control rate, and the last frame of an episode shows its
+    final pose and goal (the env's reset comes after it).
     """
     import torch
 
     poses, goals = [], []
-    sim = env.sim
 
-    def grab():
-        poses.append(sim.body_q.detach().clone().cpu().numpy())
+    def grab(sim=None):
+        poses.append(env.sim.body_q.detach().clone().cpu().numpy())
         goals.append(env.goal_world().detach().clone().cpu().numpy())
 
-    def recording_step(command=None):
-        type(sim).step(sim, command)
-        grab()
-
-    sim.step = recording_step  # an instance attribute shadows Sim.step for this rollout only
+    remove = env.sim.add_post_step(grab)
     try:
         with torch.inference_mode():
             obs = env.get_observations()
@@ -139,7 +112,7 @@ def record_rollout(env, act: Callable, steps: int) -> tuple[np.ndarray, np.ndarr
             while len(poses) <= steps:
                 obs, _, _, _ = env.step(act(obs))
     finally:
-        del sim.step
+        remove()
     return np.stack(poses[: steps + 1]).astype(np.float64), np.stack(goals[: steps + 1]).astype(np.float64)
 
 
@@ -216,7 +189,7 @@ def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str =
         what = f"{policy_dir} is a {stage!r} policy" if pol is not None else f"--stage: got {stage!r}"
         raise ConfigError(f"{what}, which has no rollout export yet; allowed stages: {sorted(ROLLOUT_ENVS)}")
     steps = rollout_steps(seconds, spec.control_hz)
-    env = ROLLOUT_ENVS[stage](spec, pol, envs, device, seed)
+    env = stage_env(spec, pol, envs, device, seed, stage=stage)
     act = _policy_act(pol, env) if pol is not None else _random_act(env, seed)
     poses, goals = record_rollout(env, act, steps)
     return Recording(link_poses=poses, goals=goals, spec=env.spec, control_hz=env.spec.control_hz, stage=stage,
@@ -241,7 +214,7 @@ def export_policy_rollout(policy_dir_or_None: str | None, envs: int, seconds: fl
     if spacing is not None and (isinstance(spacing, bool) or not isinstance(spacing, (int, float))
                                 or not math.isfinite(spacing) or spacing < 0):
         raise ConfigError(f"--spacing: got {spacing!r}, allowed: a number >= 0 [m]")
-    device = _setup_runtime(device)
+    device = setup_runtime(device)
     rec = run_rollout(policy_dir_or_None, envs, seconds, device, seed, stage=stage, folds=folds, joints=joints)
     meta = {"policy": os.path.abspath(policy_dir_or_None) if policy_dir_or_None else None,
             "actions": "policy (deterministic)" if policy_dir_or_None else "random",

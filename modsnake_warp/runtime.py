@@ -1,0 +1,81 @@
+"""Process setup and command-line value types shared by the `modsnake` CLI, its sub-commands and benchmarks/.
+
+Everything that starts a process (the CLI, a benchmark script, an env or A3C worker) calls :func:`setup_runtime`
+or :func:`quiet_runtime` here instead of reaching into the CLI module, so no module imports the CLI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable, Iterable
+
+from .validate import ConfigError
+
+
+def quiet_runtime() -> None:
+    """Warp quiet and torch on one thread: what every process of ours (CLI, worker, benchmark) runs with."""
+    import torch
+    import warp as wp
+
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise
+    torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
+
+
+def setup_runtime(device: str) -> str:
+    """:func:`quiet_runtime`, then ``device`` checked and resolved ("cpu", "cuda" -> "cuda:0", ...)."""
+    from .device import resolve_device
+
+    quiet_runtime()
+    return resolve_device(device)
+
+
+def positive_int(flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer >= 1; its error names ``flag``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: an integer >= 1") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{flag}: got {value}, allowed: an integer >= 1")
+        return value
+
+    return parse
+
+
+def step_count(flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for a whole number >= 1 that may be written as a float (``1e7``); names ``flag``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7") from None
+        if not value.is_integer() or value < 1:
+            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7")
+        return int(value)
+
+    return parse
+
+
+def parse_sets(items: Iterable[str] | None) -> dict:
+    """``["reach.init_q_scale=0.5", ...]`` (``--set`` flags) -> nested dict; values parsed as JSON where they
+    parse, kept as strings otherwise."""
+    out: dict = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set: got {item!r}, allowed: KEY=VALUE, e.g. reach.init_q_scale=0.5")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out

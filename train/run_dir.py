@@ -1,0 +1,70 @@
+"""RunDir: the output directory of one training run, and everything that writes into it.
+
+``model.pt`` (rsl-rl checkpoint, for ``--resume``), ``model_best.pt`` (the best validated one), ``policy.pt``
+(TorchScript), ``spec.json``, ``config.json``, ``metrics.json``, ``tb/`` (TensorBoard) and, for layer 2, a copy
+of the frozen local policy under ``local/``. The driver decides what to write and when; this class only writes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+from modsnake_warp.policy_io import write_json
+from modsnake_warp.spec import SnakeSpec
+from modsnake_warp.validate import ConfigError
+
+#: What a layer-2 directory copies of its local policy's directory (enough to load and judge it).
+LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
+
+
+class RunDir:
+    """The directory ``path`` of one run (written by rank 0 only under torchrun)."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.checkpoint = os.path.join(path, "model.pt")
+        self.best_checkpoint = os.path.join(path, "model_best.pt")
+        self.tensorboard = os.path.join(path, "tb")
+        self.policy = os.path.join(path, "policy.pt")
+
+    def check_resumable(self) -> None:
+        """ConfigError naming --resume unless an earlier run left a checkpoint here."""
+        if not os.path.isfile(self.checkpoint):
+            raise ConfigError(f"--resume: no checkpoint at {self.checkpoint}, allowed: a directory of an earlier "
+                              "'modsnake train'")
+
+    def create(self) -> None:
+        """Make the directory (and its parents); ConfigError naming --out if that is not possible."""
+        try:
+            os.makedirs(self.path, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"--out: cannot create {self.path} ({e.strerror})") from None
+
+    def copy_local_policy(self, local_dir: str) -> None:
+        """Copy the frozen local policy's files into ``local/``: a layer-2 directory is self-contained."""
+        os.makedirs(os.path.join(self.path, "local"), exist_ok=True)
+        for name in LOCAL_FILES:
+            src, dst = os.path.join(local_dir, name), os.path.join(self.path, "local", name)
+            if os.path.isfile(src) and os.path.abspath(src) != os.path.abspath(dst):
+                shutil.copyfile(src, dst)
+
+    def write_run(self, spec: SnakeSpec, config: dict) -> None:
+        """``spec.json`` (the simulated snake) and ``config.json`` (stage, resolved preset, task configs)."""
+        write_json(os.path.join(self.path, "spec.json"), spec.to_dict())
+        write_json(os.path.join(self.path, "config.json"), config)
+
+    def write_metrics(self, metrics: dict) -> None:
+        """``metrics.json``: final held-out success and the run's accounting."""
+        write_json(os.path.join(self.path, "metrics.json"), metrics)
+
+
+def recorded_env_steps(policy_dir: str):
+    """Env steps the policy in ``policy_dir`` took to train (its metrics.json), None if not recorded. A local
+    policy's steps count in the reuse method's budget."""
+    try:
+        with open(os.path.join(policy_dir, "metrics.json")) as f:
+            return json.load(f).get("env_steps")
+    except (OSError, ValueError):
+        return None
