@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import warp as wp
 
+# Nothing differentiates through these kernels: skip generating their adjoints (faster compiles).
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.kernel
 def eval_fold_frames(

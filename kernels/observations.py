@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import warp as wp
 
+# Nothing differentiates through these kernels: skip generating their adjoints (faster compiles).
+wp.set_module_options({"enable_backward": False})
+
 
 def fold_obs_dim(k: int) -> int:
     """Length of one observation row for a fold of ``k`` joints."""

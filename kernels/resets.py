@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import warp as wp
 
+# Nothing differentiates through these kernels: skip generating their adjoints (faster compiles).
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.func
 def axis_vector(code: int) -> wp.vec3:

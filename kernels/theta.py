@@ -6,7 +6,34 @@ Per fold, theta holds ``P = 3 + has_gain + has_residual * k`` numbers in [-1, 1]
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import warp as wp
+
+# Nothing differentiates through these kernels: skip generating their adjoints (faster compiles).
+wp.set_module_options({"enable_backward": False})
+
+
+class Anchor(IntEnum):
+    """Where a fold's sub-goal sits at theta = 0 (theta's offset is added to it); the kernels' anchor code."""
+
+    NONE = 0
+    """The fold's own base: theta alone places the sub-goal."""
+    GOAL = 1
+    """The global goal seen from the fold, pulled inside its reach."""
+    SPLIT = 2
+    """1 / (folds ahead, this one included) of the way to the global goal."""
+    ELBOW = 3
+    """As SPLIT with segments of at least ``segment``, zig-zagging toward goals nearer than the folds ahead."""
+
+
+#: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
+DEFAULT_SEGMENT = 0.4
+
+
+def theta_width(k: int, has_gain: bool, has_residual: bool) -> int:
+    """P, the numbers of theta per fold: 3 (sub-goal offset) + 1 (gain) + k (residual), as enabled."""
+    return 3 + int(has_gain) + int(has_residual) * k
 
 
 @wp.kernel
@@ -112,15 +139,16 @@ def launch_decode_theta(
     subgoal: wp.array2d,
     gain: wp.array2d,
     residual: wp.array,
-    segment: float = 0.5,
+    segment: float = DEFAULT_SEGMENT,
     device=None,
 ) -> None:
-    """Decode the global policy's theta for every (world, fold); ``segment`` [m] is the elbow anchor's."""
-    P = 3 + int(has_gain) + int(has_residual) * k
+    """Decode the global policy's theta for every (world, fold); ``anchor_goal`` an :class:`Anchor`,
+    ``segment`` [m] the elbow anchor's."""
+    P = theta_width(k, has_gain, has_residual)
     wp.launch(
         decode_theta,
         dim=fold_base.shape,
-        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), anchor_goal, reach,
+        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), int(anchor_goal), reach,
                 segment, subgoal_scale, gain_scale, residual_scale],
         outputs=[theta, subgoal, gain, residual],
         device=device or theta.device,

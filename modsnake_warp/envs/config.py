@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from .. import validate as v
+from ..kernels.theta import DEFAULT_SEGMENT, Anchor, theta_width
 
 
 @dataclass(kw_only=True)
@@ -67,7 +68,7 @@ class ReachConfig:
         return v.from_dict(cls, d, "ReachConfig")
 
 
-ANCHORS = ("none", "goal", "split", "elbow")  # index = the kernel's anchor code
+ANCHORS = tuple(a.name.lower() for a in Anchor)  # ReuseConfig.anchor's names of the kernel's Anchor codes
 THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_residual")
 
 
@@ -80,7 +81,7 @@ class ReuseConfig:
     anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
     #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
     #                      least `segment`, zig-zagging toward near goals, "none": the fold's base
-    segment: float = 0.4  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
+    segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
     residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
@@ -106,12 +107,13 @@ class ReuseConfig:
         return "residual" in self.theta
 
     @property
-    def anchor_code(self) -> int:
-        return ANCHORS.index(self.anchor)
+    def anchor_code(self) -> Anchor:
+        """The kernel's code of :attr:`anchor`."""
+        return Anchor[self.anchor.upper()]
 
     def theta_per_fold(self, k: int) -> int:
         """Numbers of theta per fold: 3 (sub-goal) + 1 (gain) + k (residual), as enabled."""
-        return 3 + int(self.has_gain) + k * int(self.has_residual)
+        return theta_width(k, self.has_gain, self.has_residual)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
