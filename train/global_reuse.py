@@ -1,5 +1,7 @@
 """Preset of layer 2: the global theta policy over the frozen local policy on every fold (data, not code)."""
 
+from .runner import ppo_runner
+
 PRESET = {
     "num_envs": 256,  # parallel worlds (each an n-fold snake)
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
@@ -11,36 +13,17 @@ PRESET = {
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
-    "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
-        "num_steps_per_env": 16,  # global steps (each = reuse.decimation control steps)
+    "runner": ppo_runner(  # rsl-rl OnPolicyRunner
+        num_steps_per_env=16,  # global steps (each = reuse.decimation control steps)
         # theta = 0 is the anchors' prior (87 % zero-theta success on 2x6, measured): start the policy there,
         # and explore little: theta noise of std 0.05 alone took the prior from 62 % to 35 % (split anchor).
-        "zero_init_actor_output": True,
-        "save_interval": 50,
-        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
-        "actor": {
-            "class_name": "MLPModel",
-            "hidden_dims": [256, 256],
-            "activation": "elu",
-            "obs_normalization": True,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.05, "std_type": "scalar"},
-        },
-        "critic": {"class_name": "MLPModel", "hidden_dims": [256, 256], "activation": "elu", "obs_normalization": True},
-        "algorithm": {
-            "class_name": "PPO",
-            # Measured: adaptive KL at 1e-3 peaked at 91 % held-out after 4.6M steps, then collapsed to 61-71 %;
-            # a fixed 3e-4 climbs steadily (docs/benchmarks.md).
-            "learning_rate": 3.0e-4,
-            "schedule": "fixed",
-            "desired_kl": 0.01,
-            "entropy_coef": 0.0,
-            "num_learning_epochs": 5,
-            "num_mini_batches": 4,
-            "gamma": 0.99,
-            "lam": 0.95,
-            "clip_param": 0.2,
-            "value_loss_coef": 1.0,
-            "max_grad_norm": 1.0,
-        },
-    },
+        zero_init_actor_output=True,
+        init_std=0.05,
+        hidden_dims=[256, 256],
+        # Measured: adaptive KL at 1e-3 peaked at 91 % held-out after 4.6M steps, then collapsed to 61-71 %;
+        # a fixed 3e-4 climbs steadily (docs/benchmarks.md).
+        learning_rate=3.0e-4,
+        schedule="fixed",
+        entropy_coef=0.0,
+    ),
 }

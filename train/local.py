@@ -1,5 +1,7 @@
 """Preset of layer 1: the local goal-conditioned reach policy of one grounded fold (data, not code)."""
 
+from .runner import ppo_runner
+
 PRESET = {
     "num_envs": 1024,  # parallel worlds
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
@@ -12,31 +14,5 @@ PRESET = {
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.
     "reach": {"init_q_scale": 0.5, "near_goal_fraction": 0.3},
-    "runner": {  # rsl-rl 5.5.1 OnPolicyRunner configuration
-        "num_steps_per_env": 24,
-        "save_interval": 50,
-        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
-        "actor": {
-            "class_name": "MLPModel",
-            "hidden_dims": [128, 128],
-            "activation": "elu",
-            "obs_normalization": True,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "scalar"},
-        },
-        "critic": {"class_name": "MLPModel", "hidden_dims": [128, 128], "activation": "elu", "obs_normalization": True},
-        "algorithm": {
-            "class_name": "PPO",
-            "learning_rate": 1.0e-3,
-            "schedule": "adaptive",
-            "desired_kl": 0.01,
-            "entropy_coef": 0.01,
-            "num_learning_epochs": 5,
-            "num_mini_batches": 4,
-            "gamma": 0.99,
-            "lam": 0.95,
-            "clip_param": 0.2,
-            "value_loss_coef": 1.0,
-            "max_grad_norm": 1.0,
-        },
-    },
+    "runner": ppo_runner(num_steps_per_env=24, hidden_dims=[128, 128], init_std=0.5),  # rsl-rl OnPolicyRunner
 }

@@ -1,0 +1,47 @@
+"""The rsl-rl 5.5.1 OnPolicyRunner configuration the PPO presets share; each preset states only what differs."""
+
+from __future__ import annotations
+
+#: PPO settings of every preset unless it says otherwise.
+PPO_ALGORITHM = {
+    "class_name": "PPO",
+    "learning_rate": 1.0e-3,
+    "schedule": "adaptive",
+    "desired_kl": 0.01,
+    "entropy_coef": 0.01,
+    "num_learning_epochs": 5,
+    "num_mini_batches": 4,
+    "gamma": 0.99,
+    "lam": 0.95,
+    "clip_param": 0.2,
+    "value_loss_coef": 1.0,
+    "max_grad_norm": 1.0,
+}
+
+
+def ppo_runner(*, num_steps_per_env: int, hidden_dims: list[int], init_std: float,
+               zero_init_actor_output: bool = False, save_interval: int = 50, **algorithm) -> dict:
+    """An OnPolicyRunner dict: MLP actor and critic of ``hidden_dims`` (ELU, observation normalization), a
+    Gaussian actor of scalar ``init_std``, PPO with :data:`PPO_ALGORITHM` updated by ``algorithm``.
+    ``zero_init_actor_output`` (ours, not rsl-rl's) starts the actor at a zero mean action."""
+    unknown = sorted(set(algorithm) - set(PPO_ALGORITHM))
+    if unknown:  # a typo in a preset file, caught when it is imported
+        raise KeyError(f"ppo_runner: unknown algorithm key(s) {unknown}, allowed: {sorted(PPO_ALGORITHM)}")
+    runner: dict = {"num_steps_per_env": num_steps_per_env}
+    if zero_init_actor_output:
+        runner["zero_init_actor_output"] = True
+    runner.update({
+        "save_interval": save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(hidden_dims),
+            "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": init_std, "std_type": "scalar"},
+        },
+        "critic": {"class_name": "MLPModel", "hidden_dims": list(hidden_dims), "activation": "elu",
+                   "obs_normalization": True},
+        "algorithm": {**PPO_ALGORITHM, **algorithm},
+    })
+    return runner
