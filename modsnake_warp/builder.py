@@ -9,6 +9,7 @@ import newton
 import warp as wp
 
 from .spec import SnakeSpec
+from .validate import ConfigError
 
 GRAVITY = 9.81  # [m/s^2], along world -z
 _AXIS_VEC = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -81,7 +82,7 @@ def build_model(spec: SnakeSpec, num_worlds: int = 1, device: str = "cpu", asset
 
 def _check_num_worlds(num_worlds) -> None:
     if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
-        raise ValueError(f"num_worlds: got {num_worlds!r}, allowed: an integer >= 1")
+        raise ConfigError(f"num_worlds: got {num_worlds!r}, allowed: an integer >= 1")
 
 
 def usd_snake_builder(spec: SnakeSpec, path: str) -> newton.ModelBuilder:

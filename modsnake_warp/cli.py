@@ -102,7 +102,10 @@ def cmd_compare(args) -> int:
         method, _, seed = args.only.partition(":")
         run_one(args.out, cfg, method, int(seed), device, lambda *a: print(*a, flush=True))
         return 0
-    say = lambda *a: print(*a, flush=True)  # noqa: E731
+
+    def say(*a):
+        print(*a, flush=True)
+
     if args.report_only:
         report(args.out, cfg, say)
         return 0
@@ -182,7 +185,7 @@ def main(argv=None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # a parallel comparison hands it to its children
     try:
         return args.func(args)
-    except (ConfigError, ValueError) as e:
+    except ConfigError as e:  # bad user input; any other exception is a bug and keeps its traceback
         print(f"modsnake: error: {e}", file=sys.stderr)
         return 2
 

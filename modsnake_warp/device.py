@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from .validate import ConfigError
+
 
 def resolve_device(device: str | None = "cpu") -> str:
-    """Return a canonical Warp device string for ``device`` or raise ``ValueError`` naming the allowed ones."""
+    """Return a canonical Warp device string for ``device`` or raise ConfigError (a ValueError) naming the allowed ones."""
     name = "cpu" if device is None else str(device)
     if name == "cuda":
         name = "cuda:0"
@@ -14,5 +16,5 @@ def resolve_device(device: str | None = "cpu") -> str:
     allowed = ["cpu", *cuda]
     if name not in allowed:
         hint = "" if cuda else " (no CUDA device found on this machine)"
-        raise ValueError(f"device: got {device!r}, allowed: {allowed}{hint}")
+        raise ConfigError(f"device: got {device!r}, allowed: {allowed}{hint}")
     return name

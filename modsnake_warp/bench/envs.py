@@ -7,6 +7,7 @@ import time
 import torch
 
 from ..envs.stages import STAGES, build_env, random_local_policy
+from ..validate import ConfigError
 from .timing import rate
 
 #: What `modsnake bench --envs` can time: the raw sim, and each stage's env that has a bench name.
@@ -22,13 +23,13 @@ def make_bench_env(kind: str, spec, worlds: int, device: str, local=None, proces
     from .mujoco_ref import random_targets
 
     if processes > 1 and kind not in STAGE_OF:
-        raise ValueError(f"bench: --processes applies to {sorted(STAGE_OF)}, not {kind!r}")
+        raise ConfigError(f"bench: --processes applies to {sorted(STAGE_OF)}, not {kind!r}")
     if kind == "sim":
         sim = Sim(spec, worlds, device)
         sim.command.copy_(torch.as_tensor(random_targets(spec, worlds), dtype=sim.command.dtype))
         return sim
     if kind not in STAGE_OF:
-        raise ValueError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
+        raise ConfigError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
     entry = STAGES[STAGE_OF[kind]]
     stage_spec = entry.spec_of(spec)
     defaults = {"reach": {}, "reuse": {}}  # every env with its default task
