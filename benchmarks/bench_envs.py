@@ -32,7 +32,7 @@ def rate(env, seconds: float) -> float:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--local", required=True, help="a local policy directory (modsnake train local)")
     p.add_argument("--worlds", type=int, default=256)
     p.add_argument("--folds", type=int, default=2)

@@ -175,7 +175,7 @@ def print_table(rows: list[dict], solvers: list[str], markdown: bool) -> None:
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--worlds", type=int, nargs="+", default=[1, 16, 64, 256, 1024])
     p.add_argument("--solvers", nargs="+", choices=["featherstone", "mujoco"], default=["featherstone", "mujoco"])
     p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement (default 3)")

@@ -37,7 +37,7 @@ def trajectory(spec, worlds: int, steps: int, hold: int) -> tuple[torch.Tensor, 
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--solver", default="featherstone", choices=["featherstone", "mujoco", "chain"])
     p.add_argument("--ref-solver", default=None, choices=["featherstone", "mujoco", "chain"],
                    help="solver of the fine reference run (default: --solver)")
@@ -61,7 +61,7 @@ def main():
         try:
             q, tip = trajectory(spec, args.worlds, args.steps, args.hold)
             finite = bool(torch.isfinite(q).all())
-        except Exception as e:  # noqa: BLE001  (a refused or diverged configuration is a result here)
+        except Exception as e:  # a refused or diverged configuration is a result here
             print(json.dumps({"solver": args.solver, "substeps": sub, "error": f"{type(e).__name__}: {e}"}))
             continue
         dq = (q - ref_q).abs()

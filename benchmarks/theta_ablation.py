@@ -13,7 +13,7 @@ import json
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("dirs", nargs="+")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--markdown", action="store_true")

@@ -12,7 +12,7 @@ import json
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--local", required=True, help="a local policy directory")
     p.add_argument("--folds", type=int, default=2)
     p.add_argument("--anchor", default="elbow", choices=["none", "goal", "split", "elbow"])

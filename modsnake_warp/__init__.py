@@ -2,7 +2,7 @@
 
 from .spec import SnakeSpec, SpecError
 
-__all__ = ["SnakeSpec", "SpecError", "Sim"]
+__all__ = ["SnakeSpec", "SpecError", "Sim"]  # pyright: ignore[reportUnsupportedDunderAll]  (Sim: lazy, below)
 __version__ = "0.1.0"
 
 

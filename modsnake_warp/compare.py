@@ -94,6 +94,7 @@ class LiveLocal:
         """Fold actions of fold observations ``x`` [rows, obs_dim] from the current actor."""
         from tensordict import TensorDict
 
+        assert self.actor is not None, "LiveLocal.actor: unset (zero_theta_stack sets it before each judgement)"
         return self.actor(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
 
     def check_fold_matches(self, spec) -> None:
@@ -298,7 +299,8 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
         # A second, lower bar: where the methods' curves part early (the reuse prior is high from the start).
         low = {s: first_crossing(runs[(m, s)]["points"], LOW_TARGET) for s in cfg.seeds}
         summary["methods"][m]["mean_steps_to_low_target"] = (
-            sum(low.values()) / len(low) if all(v is not None for v in low.values()) else None)
+            sum(v for v in low.values() if v is not None) / len(low) if all(v is not None for v in low.values())
+            else None)
         summary["methods"][m]["final_success_rate_mean"] = sum(
             runs[(m, s)]["final_success_rate"] for s in cfg.seeds) / len(cfg.seeds)
     summary["ratio_flat_over_reuse"] = {m: _ratio(summary, cfg.budget, m) for m in cfg.methods

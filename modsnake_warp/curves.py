@@ -46,10 +46,12 @@ class Curve:
     # ------------------------------------------------------------------ PPO stages
     def start(self, policy, wall_s: float = 0.0) -> None:
         """The point before training (step ``offset``)."""
+        assert self.evaluate is not None, "Curve.evaluate: unset (the training stage binds one)"
         self.record(0, self.evaluate(policy), wall_s)
 
     def after_iteration(self, policy, info: dict, last: bool = False) -> None:
         """Called by a PPO stage after each iteration with its ``info``; evaluates when due (and at the ``last``)."""
         self.add_reward(info["env_steps"], info.get("task_reward"))
         if self.due(info["env_steps"]) or (last and self.points[-1]["env_steps"] < self.offset + info["env_steps"]):
+            assert self.evaluate is not None, "Curve.evaluate: unset (the training stage binds one)"
             self.record(info["env_steps"], self.evaluate(policy), info["wall_s"])

@@ -76,7 +76,7 @@ def load_policy_dir(path: str, device: str = "cpu") -> PolicyDir:
         policy = torch.jit.load(file, map_location=device).eval()
         for p in policy.parameters():  # frozen: never updated, never handed to an optimizer
             p.requires_grad_(False)
-    except Exception as e:  # noqa: BLE001  (TorchScript raises RuntimeError, ValueError, ... on a bad file)
+    except Exception as e:  # TorchScript raises RuntimeError, ValueError, ... on a bad file
         raise ConfigError(f"policy: {file} is not a TorchScript policy ({type(e).__name__})") from None
     return PolicyDir(path=path, stage=config.get("stage", "local"), spec=spec, reach=reach, config=config,
                      policy=policy)

@@ -105,17 +105,17 @@ class Sim:
     @property
     def joint_q_wp(self) -> wp.array:
         """Joint angles [W*D] of the current state (behind ``joint_q``)."""
-        return self.state_0.joint_q
+        return self.state_0.joint_q  # pyright: ignore[reportReturnType]  (newton types State arrays Optional)
 
     @property
     def joint_qd_wp(self) -> wp.array:
         """Joint rates [W*D] of the current state (behind ``joint_qd``)."""
-        return self.state_0.joint_qd
+        return self.state_0.joint_qd  # pyright: ignore[reportReturnType]  (newton types State arrays Optional)
 
     @property
     def body_q_wp(self) -> wp.array:
         """Link frames in world [W*D] of the current state (behind ``body_q``)."""
-        return self.state_0.body_q
+        return self.state_0.body_q  # pyright: ignore[reportReturnType]  (newton types State arrays Optional)
 
     # ------------------------------------------------------------------ callbacks
     def add_post_step(self, callback: Callable[[Sim], None]) -> Callable[[], None]:

@@ -53,7 +53,7 @@ def test_steps_to_target_and_ratio():
     assert _ratio(summary, 1000) == {"value": 5.0, "kind": "measured"}
     summary["methods"]["flat"]["mean_steps_to_target"] = None
     r = _ratio(summary, 1000)
-    assert r["value"] == 50.0 and r["kind"].startswith("lower bound")
+    assert r is not None and r["value"] == 50.0 and r["kind"].startswith("lower bound")
 
 
 def test_compare_config_rejects_bad_input():

@@ -4,7 +4,7 @@ import os
 import socket
 
 import torch
-import torch.multiprocessing as mp
+from torch.multiprocessing.spawn import start_processes
 
 
 def _free_port() -> int:
@@ -41,7 +41,7 @@ def _rank_main(rank: int, port: int, out: str) -> None:
 
 def test_two_gloo_ranks_end_with_identical_policies(tmp_path):
     out = str(tmp_path)
-    mp.start_processes(_rank_main, args=(_free_port(), out), nprocs=2, start_method="spawn")
+    start_processes(_rank_main, args=(_free_port(), out), nprocs=2, start_method="spawn")
     r0, r1 = (torch.load(os.path.join(out, f"rank{r}.pt")) for r in (0, 1))
     assert not torch.equal(r0["obs"], r1["obs"]), "the ranks must step different worlds"
     assert any(not torch.equal(r0["init"][k], r1["init"][k]) for k in r0["init"]), "seeded differently"

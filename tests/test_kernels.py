@@ -153,7 +153,7 @@ def test_clip_joint_targets(device):
 def test_gravity_compensation_torques(device, n, k):
     spec = SnakeSpec(n=n, k=k, base_pose=tilted(4))
     model, state, q = posed(spec, device, seed=k)
-    assert_allclose(model.body_mass.numpy(), link_mass(spec), rtol=1e-5)
+    assert_allclose(model.body_mass.numpy(), link_mass(spec), rtol=1e-5)  # pyright: ignore[reportOptionalMemberAccess]
     out = wp.zeros(WORLDS * spec.dof, dtype=float, device=device)
     launch_compensate_gravity(
         body_q=state.body_q, body_com=model.body_com, body_mass=model.body_mass, joint_axis=model.joint_axis,

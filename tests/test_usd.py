@@ -74,7 +74,7 @@ def test_asset_loads_back_with_the_procedural_joints_bodies_and_fk(spec, tmp_pat
         same(name, rtol=2e-6, atol=1e-12)
     # The procedural capsule is rotated onto +x in float32, which leaves ~1e-11 off the diagonal.
     same("body_inertia", rtol=2e-6, atol=1e-9)
-    assert np.allclose(usd.body_mass.numpy(), link_mass(spec), rtol=1e-6)
+    assert np.allclose(usd.body_mass.numpy(), link_mass(spec), rtol=1e-6)  # pyright: ignore[reportOptionalMemberAccess]
 
     # Random joint angles: both models' forward kinematics agree with each other and the NumPy chain.
     rng = np.random.default_rng(7)
@@ -83,9 +83,9 @@ def test_asset_loads_back_with_the_procedural_joints_bodies_and_fk(spec, tmp_pat
         poses = []
         for model in (proc, usd):
             state = model.state()
-            model.joint_q.assign(q.ravel())
+            model.joint_q.assign(q.ravel())  # pyright: ignore[reportOptionalMemberAccess]  (newton: Optional arrays)
             newton.eval_fk(model, model.joint_q, model.joint_qd, state)
-            poses.append(state.body_q.numpy().reshape(2, spec.dof, 7))
+            poses.append(state.body_q.numpy().reshape(2, spec.dof, 7))  # pyright: ignore[reportOptionalMemberAccess]
         np.testing.assert_allclose(poses[1][:, :, :3], poses[0][:, :, :3], atol=1e-5)
         for w in range(2):
             _, _, links = chain_frames(spec, q[w])

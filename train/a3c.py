@@ -56,6 +56,10 @@ class RunningNorm(nn.Module):
     Its buffers live in the shared model's memory and each worker merges its batches into them without a lock
     (Hogwild, as the parameters); a lost merge only forgets a batch. Traced into the exported actor."""
 
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, dim: int, clip: float = 5.0):
         super().__init__()
         self.clip = clip
@@ -175,7 +179,7 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
         loss.backward()
         nn.utils.clip_grad_norm_(local.parameters(), cfg.max_grad_norm)
         for lp, sp in zip(local.parameters(), shared.parameters()):
-            sp.grad = lp.grad.clone()  # Hogwild: no lock around the shared step
+            sp.grad = None if lp.grad is None else lp.grad.clone()  # Hogwild: no lock around the shared step
         optimizer.step()
         with reward_sum.get_lock():
             reward_sum.value += float(torch.stack(rewards).sum())

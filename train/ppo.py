@@ -98,7 +98,7 @@ class PPOTrainer:
             raise ConfigError(f"checkpoint: {path} does not exist, allowed: a model.pt written by 'modsnake train'")
         try:
             infos = self.runner.load(path, map_location=str(self.env.device))
-        except Exception as e:  # noqa: BLE001  (torch/rsl-rl raise many types for a bad file)
+        except Exception as e:  # torch/rsl-rl raise many types for a bad file
             raise ConfigError(f"checkpoint: {path} could not be loaded ({type(e).__name__}: {e})") from None
         saved = (infos or {}).get("train_state")
         if saved is None:

@@ -77,7 +77,7 @@ def _worker(factory: EnvFactory, num_envs: int, rank: int, conn) -> None:
             elif cmd == "close":
                 conn.send(("ok", None))
                 return
-    except Exception:  # noqa: BLE001  (sent to the parent, which raises it with the worker's traceback)
+    except Exception:  # sent to the parent, which raises it with the worker's traceback
         conn.send(("error", traceback.format_exc()))
 
 
@@ -169,5 +169,5 @@ class ProcessVecEnv(VecEnv):
     def __del__(self):
         try:
             self.close()
-        except Exception:  # noqa: BLE001  (interpreter shutdown)
+        except Exception:  # interpreter shutdown
             pass

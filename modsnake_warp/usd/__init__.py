@@ -72,7 +72,7 @@ def save_stage_atomically(stage, path: str, flag: str = "--out") -> None:
         os.replace(tmp, path)
     except ConfigError:
         raise
-    except Exception as e:  # noqa: BLE001  (USD raises Tf.ErrorException, OSError, ...)
+    except Exception as e:  # USD raises Tf.ErrorException, OSError, ...
         raise ConfigError(f"{flag}: could not write {path} ({_one_line(e)}); allowed: a path in a writable folder") from None
     finally:
         if os.path.exists(tmp):
@@ -91,7 +91,7 @@ def check_compliance(source) -> list[str]:
     try:
         from pxr import UsdValidation
     except ImportError:  # older usd-core: the Python compliance checker
-        from pxr.UsdUtils.complianceChecker import ComplianceChecker
+        from pxr.UsdUtils.complianceChecker import ComplianceChecker  # pyright: ignore[reportMissingImports]
 
         if not isinstance(source, str):
             raise TypeError("check_compliance: this usd-core's ComplianceChecker needs a file path") from None

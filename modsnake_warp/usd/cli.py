@@ -128,7 +128,7 @@ def _policy_act(pol, env):
     try:
         with torch.inference_mode():
             out = act(obs)
-    except Exception as e:  # noqa: BLE001  (TorchScript raises RuntimeError on a shape mismatch)
+    except Exception as e:  # TorchScript raises RuntimeError on a shape mismatch
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         raise ConfigError(
             f"--policy: {pol.path}/policy.pt does not take this env's observations [{env.num_envs}, "
