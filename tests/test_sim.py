@@ -141,3 +141,22 @@ def test_too_coarse_featherstone_step_is_refused_before_it_goes_nan():
     with pytest.raises(SpecError, match=r"SnakeSpec.substeps: 5 .*allowed: substeps >= \d+"):
         Sim(SnakeSpec(substeps=5, graph_capture=False), num_worlds=1)
     Sim(SnakeSpec(substeps=5, graph_capture=False, solver="mujoco"), num_worlds=1)  # implicit drives: fine
+
+
+def test_post_step_callbacks_see_every_control_step_until_removed(device):
+    """A recorder registered with add_post_step gets the sim after each step, with that step's link frames."""
+    spec = SnakeSpec(n=1, k=3)
+    sim = Sim(spec, num_worlds=2, device=device)
+    seen = []
+    remove = sim.add_post_step(lambda s: seen.append((s is sim, s.body_q.clone())))
+    sim.command.fill_(0.5)
+    frames = []
+    for _ in range(3):
+        sim.step()
+        frames.append(sim.body_q.clone())
+    remove()
+    sim.step()
+    assert len(seen) == 3 and all(same for same, _ in seen)
+    for (_, got), want in zip(seen, frames):
+        assert torch.equal(got, want)
+    assert not torch.equal(frames[0], frames[2])  # the snake moved: the frames are the steps' own

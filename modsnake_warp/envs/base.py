@@ -17,21 +17,25 @@ from .local_reach import AXIS_CODE
 
 class SnakeReachBase(ReachEpisodes, VecEnv):
     """Shared part of the n-fold reach envs: the sim, goals at reachable tips, resets, the global observation
-    and the global reward (last tip to goal). Subclasses define the action and call :meth:`_control_step`."""
+    and the global reward (last tip to goal). Subclasses define the action.
+
+    ``policy_action`` [num_envs, n * action_per_fold] holds the policy's last action, clipped, per fold: it is the
+    global observation's action slot and what the action-rate reward term compares (theta for
+    :class:`~modsnake_warp.envs.ReuseEnv`, joint-target actions for :class:`~modsnake_warp.envs.FlatEnv`)."""
 
     def __init__(self, spec: SnakeSpec, task: ReachConfig, num_envs: int, device: str, seed: int,
-                 theta_per_fold: int):
+                 action_per_fold: int):
         self.spec, self.cfg, self.seed = spec, task, int(seed)
         self.sim = Sim(spec, num_envs, device)
         self.num_envs = num_envs
         self.device = self.sim.joint_q.device
         W, n, k, D = num_envs, spec.n, spec.k, spec.dof
         wd = self.sim.device
-        self._P = theta_per_fold
-        self.obs_dim = global_obs_dim(n, k, theta_per_fold)
+        self._per_fold = action_per_fold
+        self.obs_dim = global_obs_dim(n, k, action_per_fold)
         self._axes = wp.array([AXIS_CODE[spec.axis_of(j % k)] for j in range(D)], dtype=wp.int32, device=wd)
-        self._theta = wp.zeros(W * n * theta_per_fold, dtype=float, device=wd)
-        self._prev_theta = wp.zeros_like(self._theta)
+        self._policy_action = wp.zeros(W * n * action_per_fold, dtype=float, device=wd)
+        self._prev_policy_action = wp.zeros_like(self._policy_action)
         self._action = wp.zeros(W * D, dtype=float, device=wd)
         self._prev_action = wp.zeros_like(self._action)
         self._goal_mount = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
@@ -44,7 +48,7 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
         self._done = wp.zeros(W, dtype=wp.int32, device=wd)
         self.obs = wp.to_torch(self._obs)
-        self.theta = wp.to_torch(self._theta).view(W, n * theta_per_fold)
+        self.policy_action = wp.to_torch(self._policy_action).view(W, n * action_per_fold)
         self.dist = wp.to_torch(self._dist).view(W)
         self.prev_dist = wp.to_torch(self._prev_dist).view(W)
         self.reward = wp.to_torch(self._reward).view(W)
@@ -61,23 +65,23 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         s = self.sim
         launch_compute_global_observations(
             fold_base=s.fold_base_wp, fold_tip=s.fold_tip_wp, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp,
-            goal_world=self._goal_world, theta=self._theta, qd_scale=self.cfg.qd_scale,
+            goal_world=self._goal_world, theta=self._policy_action, qd_scale=self.cfg.qd_scale,
             err_scale=self.cfg.err_scale, obs=self._obs, dist=self._dist, device=s.device,
         )
 
     def _global_reward(self) -> None:
         c = self.cfg
         launch_compute_reach_rewards(
-            dist=self._dist, action=self._theta, k=self.spec.n * self._P, w_distance=c.w_distance,
+            dist=self._dist, action=self._policy_action, k=self.spec.n * self._per_fold, w_distance=c.w_distance,
             w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
-            w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_theta,
+            w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_policy_action,
             reward=self._reward, terms=self._terms, device=self.sim.device,
         )
 
     def _reset(self, mask: torch.Tensor) -> None:
         start_episodes(self, mask, self._goal_mount)
-        self.theta[mask] = 0.0
-        wp.to_torch(self._prev_theta).view(self.num_envs, -1)[mask] = 0.0
+        self.policy_action[mask] = 0.0
+        wp.to_torch(self._prev_policy_action).view(self.num_envs, -1)[mask] = 0.0
         self._on_reset(mask)
         self._observe_global()
         self.prev_dist[mask] = self.dist[mask]

@@ -18,7 +18,7 @@ class FlatEnv(SnakeReachBase):
 
     def __init__(self, spec: SnakeSpec, task: ReachConfig | None = None, num_envs: int = 512, device: str = "cpu",
                  seed: int = 0):
-        super().__init__(spec, task or ReachConfig(), num_envs, device, seed, theta_per_fold=spec.k)
+        super().__init__(spec, task or ReachConfig(), num_envs, device, seed, action_per_fold=spec.k)
         self.num_actions = spec.dof
         self.max_episode_length = self.cfg.episode_steps(spec.control_hz)
         self.control_steps_per_step = 1
@@ -27,11 +27,11 @@ class FlatEnv(SnakeReachBase):
     def step(self, actions: torch.Tensor):
         """Apply joint-target actions [num_envs, n*k] and advance one control step."""
         s, c = self.sim, self.cfg
-        self.theta.copy_(actions.view(self.num_envs, -1))
-        # The clipped action is written back into the theta buffer: the observation's previous-action slot.
+        self.policy_action.copy_(actions.view(self.num_envs, -1))
+        # The clipped action is written back in place: the observation's previous-action slot.
         launch_apply_fold_actions(
-            raw_action=self._theta, clip=c.action_clip, scale=c.action_scale, low=self.spec.target_low,
-            high=self.spec.target_high, delta=c.action_mode == "delta", action=self._theta, command=s.command_wp,
+            raw_action=self._policy_action, clip=c.action_clip, scale=c.action_scale, low=self.spec.target_low,
+            high=self.spec.target_high, delta=c.action_mode == "delta", action=self._policy_action, command=s.command_wp,
             device=s.device,
         )
         s.step()

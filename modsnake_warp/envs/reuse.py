@@ -40,12 +40,13 @@ class ReuseEnv(SnakeReachBase):
                 f"steps, allowed: a divisor of {steps}"
             )
         super().__init__(spec, task, num_envs, device, seed, self.reuse.theta_per_fold(spec.k))
-        self.num_actions = spec.n * self._P
+        self.num_actions = spec.n * self._per_fold
+        self.theta = self.policy_action  # [num_envs, n * P] the decoded (clipped) theta: the same tensor
         self.max_episode_length = steps // self.reuse.decimation
         self.control_steps_per_step = self.reuse.decimation
         W, n, k = num_envs, spec.n, spec.k
         wd = self.sim.device
-        self._raw_theta = wp.zeros_like(self._theta)
+        self._raw_theta = wp.zeros_like(self._policy_action)
         self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
         self._gain = wp.ones((W, n), dtype=float, device=wd)
         self._residual = wp.zeros(W * n * k, dtype=float, device=wd)
@@ -102,7 +103,7 @@ class ReuseEnv(SnakeReachBase):
             total += self.reward + r.w_local * self.local_reward.sum(1)
             global_terms += self.terms.mean(0)
             local_terms += self.local_terms.sum(1).mean(0)
-        wp.copy(self._prev_theta, self._theta)
+        wp.copy(self._prev_policy_action, self._policy_action)
         log = {f"/reward/{t}": global_terms[i] / r.decimation for i, t in enumerate(REWARD_TERMS)}
         log.update({f"/reward/local_{t}": r.w_local * local_terms[i] / r.decimation for i, t in enumerate(REWARD_TERMS)})
         log["/subgoal_distance"] = self.sub_dist.mean()
@@ -114,7 +115,7 @@ class ReuseEnv(SnakeReachBase):
             raw_theta=raw, fold_base=self.sim.fold_base_wp, goal_world=self._goal_world, k=self.spec.k,
             has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
-            gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._theta, subgoal=self._subgoal,
+            gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._policy_action, subgoal=self._subgoal,
             gain=self._gain, residual=self._residual, segment=r.segment, device=self.sim.device,
         )
 
@@ -131,6 +132,6 @@ class ReuseEnv(SnakeReachBase):
         if not hasattr(self, "_subgoal"):
             return  # first reset inside the base constructor runs before the reuse buffers exist
         # Sub-goals of a fresh episode: the anchors of a zero theta.
-        self._decode_theta(self._theta)
+        self._decode_theta(self._policy_action)
         self._observe_local()
         wp.to_torch(self._prev_sub_dist)[mask] = self.sub_dist[mask]
