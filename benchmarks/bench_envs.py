@@ -15,7 +15,6 @@ import json
 import time
 
 import torch
-import warp as wp
 
 
 def rate(env, seconds: float) -> float:
@@ -39,9 +38,9 @@ def main():
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--device", default="cpu")
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
+    from modsnake_warp.runtime import quiet_runtime
+
+    quiet_runtime()
     from modsnake_warp import SnakeSpec
     from modsnake_warp.envs import FlatEnv, ReuseEnv
     from modsnake_warp.policy_io import load_policy_dir

@@ -27,6 +27,9 @@ Usage
                                    [--seconds 3] [--json FILE] [--markdown]
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (mujoco ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import argparse

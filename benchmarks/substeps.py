@@ -51,7 +51,7 @@ def main():
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
 
-    SnakeSpec.check_explicit_stability = lambda self, *a: None  # measure the coarse runs instead of refusing them
+    SnakeSpec.check_explicit_stability = lambda self, *a: None  # pyright: ignore[reportAttributeAccessIssue]  measure the coarse runs instead of refusing them
     base = SnakeSpec(solver=args.solver)
     ref_solver = args.ref_solver or args.solver
     ref_spec = base.replace(solver=ref_solver, substeps=args.ref_substeps)

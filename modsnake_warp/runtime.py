@@ -18,8 +18,7 @@ def quiet_runtime() -> None:
     import torch
     import warp as wp
 
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise
+    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise (it has no config.quiet)
     torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
 
 

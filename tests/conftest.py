@@ -4,8 +4,7 @@ import pytest
 import torch
 import warp as wp
 
-wp.config.quiet = True
-wp.config.log_level = wp.LOG_WARNING  # Warp 1.19: quiet alone still prints module loads
+wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise
 torch.set_num_threads(1)
 
 

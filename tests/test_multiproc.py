@@ -27,7 +27,7 @@ def test_two_processes_equal_two_single_process_envs():
             assert torch.equal(obs["policy"], torch.cat([o[0]["policy"] for o in outs])), t
             assert torch.equal(rew, torch.cat([o[1] for o in outs])) and torch.equal(done, torch.cat([o[2] for o in outs]))
             if bool(done.any()):
-                ok = torch.cat([r.last_final_dist for r in refs]) < refs[0].cfg.success_threshold
+                ok = torch.cat([r.last_final_dist for r in refs]) < refs[0].cfg.success_threshold  # pyright: ignore[reportAttributeAccessIssue]
                 assert float(extras["log"]["/success_rate"]) == pytest.approx(float(ok.float().mean()))
         assert torch.equal(env.episode_length_buf, torch.cat([r.episode_length_buf for r in refs]))
     finally:

@@ -118,7 +118,7 @@ def test_global_observation_reference(tiny_local_dir):
 @pytest.mark.parametrize("n", [2, 3, 4])
 def test_one_batched_local_call_over_all_folds(tiny_local_dir, n, device):
     local = load_policy_dir(tiny_local_dir, device)
-    local.policy = CountingPolicy(local.policy)
+    local.policy = CountingPolicy(local.policy)  # pyright: ignore[reportAttributeAccessIssue]  (a counting wrapper)
     env = ReuseEnv(SnakeSpec(n=n), local, reuse=ReuseConfig(decimation=5), num_envs=7, device=device, seed=0)
     obs, rew, done, extras = env.step(torch.zeros(7, env.num_actions, device=env.device))
     assert local.policy.shapes == [(7 * n, 30)] * 5

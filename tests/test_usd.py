@@ -3,6 +3,9 @@
 CPU only: the rollouts are a few control steps of a handful of worlds.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (pxr (usd-core) ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import argparse

@@ -140,11 +140,9 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
            cfg: A3CConfig, spec_dict: dict, reach_dict: dict) -> None:
     """One asynchronous worker: its own FlatEnv, its own model copy, gradients into ``shared``; adds its rewards
     into ``reward_sum`` (the reward trend) and its env steps into ``counter``."""
-    import warp as wp
+    from modsnake_warp.runtime import quiet_runtime
 
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
+    quiet_runtime()
     torch.manual_seed(cfg.seed * 1000 + rank)
     from modsnake_warp import SnakeSpec
     from modsnake_warp.envs import FlatEnv, ReachConfig

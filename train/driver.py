@@ -125,7 +125,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     if main:
         run.write_run(spec, config)
     procs = f" in {preset['processes']} processes" if preset["processes"] > 1 else ""
-    solver = getattr(env, "solver_name", None) or env.sim.solver_name
+    solver = getattr(env, "solver_name", None) or getattr(env, "sim").solver_name
     ranks = f" x {world} ranks" if world > 1 else ""
     progress.say(f"{entry.describe(spec)}, {preset['num_envs']} worlds{procs}{ranks} on {device} ({solver}), "
                  f"{preset['iterations']} iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} "
@@ -295,7 +295,7 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
         rates = " ".join(f"{100 * p['success_rate']:.0f}%" for p in curve.points)
         progress.say(f"judged {len(snapshots)} snapshots on {curve.episodes} held-out goals: {rates}")
     traced = torch.jit.trace(actor, torch.zeros(1, obs_dim))
-    traced.save(run.policy)
+    torch.jit.save(traced, run.policy)
     test_env = build_env("a3c", spec, config, preset["eval_episodes"], "cpu", HELD_OUT_SEED, held_out=True)
     with torch.no_grad():
         final = run_episodes(test_env, lambda obs: actor(obs["policy"]))

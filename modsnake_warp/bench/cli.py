@@ -42,8 +42,9 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
                     obj = make_bench_env(kind, spec, w, device, processes=procs)
                     row = {"kind": kind, "solver": solver, "worlds": w, "processes": procs,
                            "control_steps_per_s": env_rate(obj, seconds, sync)}
-                    if hasattr(obj, "close"):
-                        obj.close()
+                    close = getattr(obj, "close", None)
+                    if close is not None:  # a ProcessVecEnv's workers
+                        close()
                     ref = out.get("plain_mujoco", {}).get("rollout", {}).get(str(w))
                     if ref and kind != "local":  # the local env is one fold, not the chain MuJoCo steps
                         row["over_plain_mujoco"] = row["control_steps_per_s"] / ref

@@ -7,6 +7,9 @@ kv = target_kd, gravity on, contacts off, integrator ``implicitfast`` (what Newt
 physics steps as on Newton's MuJoCo path.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (mujoco ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import os

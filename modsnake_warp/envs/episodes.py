@@ -7,6 +7,7 @@ import warp as wp
 from tensordict import TensorDict
 
 from ..kernels.resets import launch_reset_reach_episodes
+from .config import ReachConfig
 
 
 def goal_and_init_ranges(spec, cfg) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -35,6 +36,20 @@ class ReachEpisodes:
     """The episode side of the reach envs' ``VecEnv`` API, shared by all of them: observations as a TensorDict,
     fixed-length episodes judged at their last step, restart to the same goals. Subclasses own ``obs``,
     ``dist`` [W], ``_episode``, ``_goal_world``, ``episode_length_buf``, ``max_episode_length`` and ``_reset``."""
+
+    # What the subclasses set (declared for the type checker; rsl-rl's VecEnv types cfg as dict | object).
+    cfg: ReachConfig
+    obs: torch.Tensor
+    dist: torch.Tensor
+    num_envs: int
+    max_episode_length: int
+    episode_length_buf: torch.Tensor
+    device: torch.device
+    _episode: wp.array
+    _goal_world: wp.array
+
+    def _reset(self, mask: torch.Tensor) -> None:
+        raise NotImplementedError
 
     def get_observations(self) -> TensorDict:
         """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""

@@ -10,6 +10,9 @@
 ``pxr`` is imported lazily inside the functions that need it, so importing this package stays cheap.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (pxr (usd-core) ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import os

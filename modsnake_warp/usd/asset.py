@@ -17,6 +17,9 @@ same bodies, and the spec itself rides along as ``customData["modsnake:spec"]`` 
 Gravity and solver settings are simulation choices, not part of the asset: there is no PhysicsScene.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (pxr (usd-core) ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import json

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..envs.stages import STAGES
 from ..runtime import setup_runtime
+from ..spec import SnakeSpec
 from ..validate import ConfigError
 
 #: Defaults of ``modsnake export-usd`` (also used by ``modsnake pipeline``).
@@ -52,7 +53,7 @@ class Recording:
 
     link_poses: np.ndarray  # [T, E, D, 7] link frames in each env's world (T = steps + 1; t = 0 before step 1)
     goals: np.ndarray  # [T, E, 3] goals in each env's world [m]
-    spec: object  # the simulated SnakeSpec (one fold for the local stage)
+    spec: SnakeSpec  # the simulated snake (one fold for the local stage)
     control_hz: float  # [Hz]
     stage: str  # which env produced it ("local", ...)
     seed: int  # goal stream seed
@@ -164,7 +165,6 @@ def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str =
     for random actions it is the default spec with those replacements, in ``stage`` (default "local").
     """
     from ..evaluate import HELD_OUT_SEED
-    from ..spec import SnakeSpec
 
     _check_envs(envs)
     seed = HELD_OUT_SEED if seed is None else seed
@@ -225,7 +225,6 @@ def export_policy_rollout(policy_dir_or_None: str | None, envs: int, seconds: fl
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_export_asset(args) -> int:
     """``modsnake export-asset``: write the UsdPhysics asset of an n x k snake."""
-    from ..spec import SnakeSpec
     from .asset import write_asset
 
     spec = SnakeSpec(**_size_changes(args.folds, args.joints))

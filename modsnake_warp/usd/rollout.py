@@ -14,6 +14,9 @@ Stage metadata: ``metersPerUnit = 1``, ``upAxis = Z``, ``timeCodesPerSecond = fr
 rate, ``startTimeCode = 0``, ``endTimeCode = T - 1``.
 """
 
+# pyright: reportAttributeAccessIssue=false
+# (pxr (usd-core) ships compiled modules without type stubs: every attribute of theirs reads as unknown)
+
 from __future__ import annotations
 
 import json
