@@ -295,7 +295,7 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
         rates = " ".join(f"{100 * p['success_rate']:.0f}%" for p in curve.points)
         progress.say(f"judged {len(snapshots)} snapshots on {curve.episodes} held-out goals: {rates}")
     traced = torch.jit.trace(actor, torch.zeros(1, obs_dim))
-    torch.jit.save(traced, run.policy)
+    traced.save(run.policy)  # pyright: ignore[reportAttributeAccessIssue]  (trace's return type is a union)
     test_env = build_env("a3c", spec, config, preset["eval_episodes"], "cpu", HELD_OUT_SEED, held_out=True)
     with torch.no_grad():
         final = run_episodes(test_env, lambda obs: actor(obs["policy"]))

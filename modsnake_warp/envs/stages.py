@@ -6,6 +6,7 @@ Everything that dispatches on a stage name reads :data:`STAGES` (presets, ``trai
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,10 +18,7 @@ from ..train.global_reuse import PRESET as GLOBAL_PRESET
 from ..train.local import PRESET as LOCAL_PRESET
 from ..validate import ConfigError
 from .config import ReachConfig, ReuseConfig
-from .flat import FlatEnv
 from .local_policy import LocalPolicy, RandomLocal
-from .local_reach import LocalReachEnv
-from .reuse import ReuseEnv
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -29,7 +27,9 @@ class Stage:
 
     name: str  # what `modsnake train NAME` and a policy directory's config.json call it
     help: str  # one line for the CLI
-    env: type  # the rsl-rl VecEnv it trains and is evaluated in
+    # The rsl-rl VecEnv it trains and is evaluated in, as "module:Class" (imported when used, as gym.register's
+    # entry points are: the table itself stays light, so `modsnake --help` does not load Newton).
+    entry_point: str
     preset: dict  # its preset (data, train/<file>.py); read through train.presets.load_preset (a deep copy)
     trainer: str  # "ppo" (rsl-rl OnPolicyRunner, train.ppo) or "a3c" (train.a3c)
     fold_only: bool  # True: runs on one grounded fold (spec.fold()); False: on the whole n-fold snake
@@ -38,7 +38,13 @@ class Stage:
     rollout: bool = True  # `export-usd --policy DIR` supports this stage's policies
     bench_kind: str | None = None  # its name in `modsnake bench --envs` (None: not benchmarked as an env)
     compare_method: str | None = None  # the `modsnake compare` method it is the last stage of (None: none)
-    build: Callable  # (spec, reach, config, num_envs, device, seed, local) -> env
+    build: Callable  # (env class, spec, reach, config, num_envs, device, seed, local) -> env
+
+    @property
+    def env(self) -> type:
+        """The env class of :attr:`entry_point`."""
+        module, _, name = self.entry_point.partition(":")
+        return getattr(importlib.import_module(module), name)
 
     @property
     def needs_local(self) -> bool:
@@ -58,29 +64,33 @@ class Stage:
         return f"{spec.n}x{spec.k} snake, one flat policy on all {spec.dof} joints"
 
 
-def _local_env(spec, reach, config, num_envs, device, seed, local):
-    return LocalReachEnv(spec, reach, num_envs, device, seed=seed)
+def _local_env(env, spec, reach, config, num_envs, device, seed, local):
+    return env(spec, reach, num_envs, device, seed=seed)
 
 
-def _reuse_env(spec, reach, config, num_envs, device, seed, local):
-    return ReuseEnv(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
+def _reuse_env(env, spec, reach, config, num_envs, device, seed, local):
+    return env(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
 
 
-def _flat_env(spec, reach, config, num_envs, device, seed, local):
-    return FlatEnv(spec, reach, num_envs, device, seed=seed)
+def _flat_env(env, spec, reach, config, num_envs, device, seed, local):
+    return env(spec, reach, num_envs, device, seed=seed)
 
 
 #: Every stage, in the order the CLI lists them.
 STAGES: dict[str, Stage] = {s.name: s for s in (
-    Stage(name="local", help="one grounded fold (layer 1)", env=LocalReachEnv, preset=LOCAL_PRESET, trainer="ppo",
+    Stage(name="local", help="one grounded fold (layer 1)", entry_point="modsnake_warp.envs.local_reach:LocalReachEnv",
+          preset=LOCAL_PRESET, trainer="ppo",
           fold_only=True, random_rollout=True, bench_kind="local", build=_local_env),
-    Stage(name="global", help="theta policy over a frozen local one (layer 2)", env=ReuseEnv, preset=GLOBAL_PRESET,
+    Stage(name="global", help="theta policy over a frozen local one (layer 2)", entry_point="modsnake_warp.envs.reuse:ReuseEnv",
+          preset=GLOBAL_PRESET,
           trainer="ppo", fold_only=False, local_policy=LocalPolicy, bench_kind="reuse", compare_method="reuse",
           build=_reuse_env),
-    Stage(name="flat", help="one policy on all joints (PPO baseline)", env=FlatEnv, preset=FLAT_PRESET,
+    Stage(name="flat", help="one policy on all joints (PPO baseline)", entry_point="modsnake_warp.envs.flat:FlatEnv",
+          preset=FLAT_PRESET,
           trainer="ppo", fold_only=False, bench_kind="flat", compare_method="flat", build=_flat_env),
     # Both baselines act on all joints of the same task: A3C trains in the flat env.
-    Stage(name="a3c", help="the A3C baseline", env=FlatEnv, preset=A3C_PRESET, trainer="a3c", fold_only=False,
+    Stage(name="a3c", help="the A3C baseline", entry_point="modsnake_warp.envs.flat:FlatEnv",
+          preset=A3C_PRESET, trainer="a3c", fold_only=False,
           rollout=False, compare_method="a3c", build=_flat_env),
 )}
 
@@ -100,7 +110,7 @@ def build_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: 
     reach = ReachConfig.from_dict(config["reach"])
     if held_out:
         reach = reach.held_out()
-    return entry.build(spec, reach, config, num_envs, device, seed, local)
+    return entry.build(entry.env, spec, reach, config, num_envs, device, seed, local)
 
 
 def random_local_policy(spec: SnakeSpec, device: str) -> RandomLocal:
