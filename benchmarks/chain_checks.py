@@ -20,7 +20,6 @@ import math
 
 import numpy as np
 import torch
-import warp as wp
 
 
 def episodes_check(spec, worlds: int, episodes: int, seed: int = 0) -> dict:
@@ -109,16 +108,16 @@ def energy_check(spec, seconds: float = 10.0) -> dict:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--episodes", type=int, default=10000)
     p.add_argument("--worlds", type=int, default=1000)
     p.add_argument("--substeps", type=int, default=None, help="chain substeps (default: the spec's)")
     p.add_argument("--out", default=None, help="also write the results as a JSON list")
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
+    from modsnake_warp.runtime import quiet_runtime
+
+    quiet_runtime()
 
     spec = SnakeSpec(solver="chain", substeps=args.substeps)
     results = []

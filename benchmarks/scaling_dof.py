@@ -15,7 +15,6 @@ import json
 import os
 
 import torch
-import warp as wp
 
 
 def sim_rate(spec, worlds: int, device: str, seconds: float) -> float:
@@ -35,7 +34,7 @@ def sim_rate(spec, worlds: int, device: str, seconds: float) -> float:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--folds", type=int, nargs="+", default=[2, 4, 8])
     p.add_argument("--worlds", type=int, default=1024)
     p.add_argument("--solvers", nargs="+", default=["chain", "featherstone", "mujoco"])
@@ -44,10 +43,10 @@ def main():
     p.add_argument("--out", default=None)
     p.add_argument("--plot", default=None)
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
+    from modsnake_warp.runtime import quiet_runtime
+
+    quiet_runtime()
     from modsnake_warp.bench.timing import metadata
 
     res = {"meta": metadata(args.device), "worlds": args.worlds, "unit": "control steps / s (all worlds)", "rows": []}

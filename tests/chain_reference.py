@@ -9,7 +9,6 @@ with the kernel's recursions. Float64 throughout.
 from __future__ import annotations
 
 import numpy as np
-
 from reference import quat_to_matrix, rotation
 
 
@@ -72,13 +71,13 @@ class ChainReference:
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) [n, n], armature on the diagonal."""
         M = np.diag(self.armature)
-        for b, (_, Jv, Jw, I) in enumerate(self.jacobians(q)):
-            M = M + self.mass[b] * Jv.T @ Jv + Jw.T @ I @ Jw
+        for b, (_, Jv, Jw, inertia) in enumerate(self.jacobians(q)):
+            M = M + self.mass[b] * Jv.T @ Jv + Jw.T @ inertia @ Jw
         return M
 
     def gravity_force(self, q, g) -> np.ndarray:
         """Generalized gravity force [n] for gravity ``g`` [3]."""
-        return sum(self.mass[b] * Jv.T @ np.asarray(g) for b, (_, Jv, _, _) in enumerate(self.jacobians(q)))
+        return sum(self.mass[b] * Jv.T @ np.asarray(g) for b, (_, Jv, _, _) in enumerate(self.jacobians(q)))  # pyright: ignore[reportReturnType]
 
     def bias(self, q, qd, h: float = 1e-6) -> np.ndarray:
         """Coriolis + centrifugal forces C(q, qd) qd [n] (Lagrangian identity, central differences)."""

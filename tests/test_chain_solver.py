@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from chain_reference import ChainReference, drive_terms
 from numpy.testing import assert_allclose
 
-from chain_reference import ChainReference, drive_terms
 from modsnake_warp import SnakeSpec
 from modsnake_warp.builder import build_model
 from modsnake_warp.physics import SolverChain
