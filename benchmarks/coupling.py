@@ -17,8 +17,6 @@ import argparse
 import json
 
 import numpy as np
-import torch
-import warp as wp
 
 
 def mass_matrix(spec, q: np.ndarray) -> np.ndarray:
@@ -60,16 +58,16 @@ def coupling(spec, poses: int, seed: int = 0) -> dict:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--folds", type=int, nargs="+", default=[2, 3, 4])
     p.add_argument("--poses", type=int, default=8)
     p.add_argument("--servo-armature", type=float, default=0.05)
     p.add_argument("--out", default=None)
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
+    from modsnake_warp.runtime import quiet_runtime
+
+    quiet_runtime()
 
     rows = []
     for n in args.folds:

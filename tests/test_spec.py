@@ -97,7 +97,7 @@ def test_servo_gain_profile_keeps_the_armature_and_scales_the_gains_by_inertia_p
     m, L = link_mass(s), s.link_length
 
     def carried(j):  # as above: point mass + rod per link beyond the joint, plus the armature
-        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof)) + 0.05
+        return sum(m * ((i - j) * L + L / 2) ** 2 + m * L * L / 12 for i in range(j, s.dof)) + 0.05
 
     gains = s.joint_gains()
     assert all(arm == 0.05 for _, _, arm in gains)  # a geared servo's rotor, the same at every joint
