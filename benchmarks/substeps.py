@@ -37,7 +37,7 @@ def trajectory(spec, worlds: int, steps: int, hold: int) -> tuple[torch.Tensor, 
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--solver", default="featherstone", choices=["featherstone", "mujoco", "chain"])
     p.add_argument("--ref-solver", default=None, choices=["featherstone", "mujoco", "chain"],
                    help="solver of the fine reference run (default: --solver)")
@@ -51,7 +51,7 @@ def main():
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
 
-    SnakeSpec.check_explicit_stability = lambda self, *a: None  # measure the coarse runs instead of refusing them
+    SnakeSpec.check_explicit_stability = lambda self, *a: None  # pyright: ignore[reportAttributeAccessIssue]  measure the coarse runs instead of refusing them
     base = SnakeSpec(solver=args.solver)
     ref_solver = args.ref_solver or args.solver
     ref_spec = base.replace(solver=ref_solver, substeps=args.ref_substeps)
@@ -61,7 +61,7 @@ def main():
         try:
             q, tip = trajectory(spec, args.worlds, args.steps, args.hold)
             finite = bool(torch.isfinite(q).all())
-        except Exception as e:  # noqa: BLE001  (a refused or diverged configuration is a result here)
+        except Exception as e:  # a refused or diverged configuration is a result here
             print(json.dumps({"solver": args.solver, "substeps": sub, "error": f"{type(e).__name__}: {e}"}))
             continue
         dq = (q - ref_q).abs()

@@ -4,7 +4,7 @@ import os
 import socket
 
 import torch
-import torch.multiprocessing as mp
+from torch.multiprocessing.spawn import start_processes
 
 
 def _free_port() -> int:
@@ -22,9 +22,9 @@ def _rank_main(rank: int, port: int, out: str) -> None:
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
     from modsnake_warp.envs import FlatEnv
+    from modsnake_warp.train.driver import RANK_SEED_STRIDE, train_stage
     from modsnake_warp.train.flat import PRESET
     from modsnake_warp.train.ppo import PPOTrainer
-    from modsnake_warp.training import RANK_SEED_STRIDE, train_stage
 
     torch.manual_seed(rank)  # different initial weights per rank: the broadcast must make them one
     env = FlatEnv(SnakeSpec(), num_envs=4, seed=RANK_SEED_STRIDE * rank)
@@ -41,7 +41,7 @@ def _rank_main(rank: int, port: int, out: str) -> None:
 
 def test_two_gloo_ranks_end_with_identical_policies(tmp_path):
     out = str(tmp_path)
-    mp.start_processes(_rank_main, args=(_free_port(), out), nprocs=2, start_method="spawn")
+    start_processes(_rank_main, args=(_free_port(), out), nprocs=2, start_method="spawn")
     r0, r1 = (torch.load(os.path.join(out, f"rank{r}.pt")) for r in (0, 1))
     assert not torch.equal(r0["obs"], r1["obs"]), "the ranks must step different worlds"
     assert any(not torch.equal(r0["init"][k], r1["init"][k]) for k in r0["init"]), "seeded differently"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import warp as wp
 from numpy.testing import assert_allclose
+from reference import chain_frames, gravity_torques, link_mass, transform7_to_matrix
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.builder import build_model
@@ -17,8 +18,6 @@ from modsnake_warp.kernels import (
     launch_express_tips_in_bases,
     launch_fold_points_to_world,
 )
-
-from reference import chain_frames, gravity_torques, link_mass, transform7_to_matrix
 
 SHAPES = [(1, 1), (1, 6), (2, 6), (3, 4), (4, 6)]
 WORLDS = 5
@@ -154,7 +153,7 @@ def test_clip_joint_targets(device):
 def test_gravity_compensation_torques(device, n, k):
     spec = SnakeSpec(n=n, k=k, base_pose=tilted(4))
     model, state, q = posed(spec, device, seed=k)
-    assert_allclose(model.body_mass.numpy(), link_mass(spec), rtol=1e-5)
+    assert_allclose(model.body_mass.numpy(), link_mass(spec), rtol=1e-5)  # pyright: ignore[reportOptionalMemberAccess]
     out = wp.zeros(WORLDS * spec.dof, dtype=float, device=device)
     launch_compensate_gravity(
         body_q=state.body_q, body_com=model.body_com, body_mass=model.body_mass, joint_axis=model.joint_axis,

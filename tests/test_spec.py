@@ -77,7 +77,7 @@ def test_inertia_gain_profile_scales_with_carried_inertia():
     # Independent: every link beyond the joint as a point mass at its centre plus a rod of length L (the
     # capsule's own inertia differs from a rod's by terms of order r^2, below 2 % here).
     def carried(j):
-        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof))
+        return sum(m * ((i - j) * L + L / 2) ** 2 + m * L * L / 12 for i in range(j, s.dof))
 
     scales = s.joint_scales()
     assert scales[-1] == 1.0
@@ -97,7 +97,7 @@ def test_servo_gain_profile_keeps_the_armature_and_scales_the_gains_by_inertia_p
     m, L = link_mass(s), s.link_length
 
     def carried(j):  # as above: point mass + rod per link beyond the joint, plus the armature
-        return sum(m * ((l - j) * L + L / 2) ** 2 + m * L * L / 12 for l in range(j, s.dof)) + 0.05
+        return sum(m * ((i - j) * L + L / 2) ** 2 + m * L * L / 12 for i in range(j, s.dof)) + 0.05
 
     gains = s.joint_gains()
     assert all(arm == 0.05 for _, _, arm in gains)  # a geared servo's rotor, the same at every joint

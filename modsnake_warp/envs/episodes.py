@@ -7,6 +7,7 @@ import warp as wp
 from tensordict import TensorDict
 
 from ..kernels.resets import launch_reset_reach_episodes
+from .config import ReachConfig
 
 
 def goal_and_init_ranges(spec, cfg) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -24,7 +25,7 @@ def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
     launch_reset_reach_episodes(
         done=env._done, seed=env.seed, axes=env._axes, link_length=env.spec.link_length, goal_range=goal_range,
         init_range=init_range, joint_X_p=s.model.joint_X_p, near=(env.cfg.near_goal_fraction, env.cfg.near_goal_radius),
-        episode=env._episode, joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, command=s._command,
+        episode=env._episode, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp, command=s.command_wp,
         joint_target=s.control.joint_target_q, goal_in_base=goal_in_mount, goal_world=env._goal_world,
         action=env._action, prev_action=env._prev_action, device=s.device,
     )
@@ -35,6 +36,20 @@ class ReachEpisodes:
     """The episode side of the reach envs' ``VecEnv`` API, shared by all of them: observations as a TensorDict,
     fixed-length episodes judged at their last step, restart to the same goals. Subclasses own ``obs``,
     ``dist`` [W], ``_episode``, ``_goal_world``, ``episode_length_buf``, ``max_episode_length`` and ``_reset``."""
+
+    # What the subclasses set (declared for the type checker; rsl-rl's VecEnv types cfg as dict | object).
+    cfg: ReachConfig
+    obs: torch.Tensor
+    dist: torch.Tensor
+    num_envs: int
+    max_episode_length: int
+    episode_length_buf: torch.Tensor
+    device: torch.device
+    _episode: wp.array
+    _goal_world: wp.array
+
+    def _reset(self, mask: torch.Tensor) -> None:
+        raise NotImplementedError
 
     def get_observations(self) -> TensorDict:
         """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
