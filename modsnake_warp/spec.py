@@ -54,7 +54,7 @@ class SnakeSpec:
     base_pose: tuple[float, ...] = field(default_factory=_upright)  # mount (px, py, pz, qx, qy, qz, qw) [m, -]
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
-    solver: str = "auto"  # "featherstone" | "mujoco" | "chain" (ours) | "auto" (featherstone on CPU, mujoco on CUDA)
+    solver: str = "auto"  # "chain" (ours) | "featherstone" | "mujoco" (Newton's) | "auto" (= chain)
     substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain [-]
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
@@ -130,10 +130,12 @@ class SnakeSpec:
         return self.axis_pattern[joint_in_fold % len(self.axis_pattern)]
 
     def resolved_solver(self, device: str) -> str:
-        """The solver actually used on ``device`` ("auto" → featherstone on CPU, mujoco on CUDA)."""
+        """The solver actually used on ``device``: "auto" is the chain solver on every device (measured: 6x
+        Newton's Featherstone on this CPU, 12x Newton's MuJoCo on an H100, and closer to a fine-step reference
+        than either; docs/benchmarks.md §9-10)."""
         if self.solver != "auto":
             return self.solver
-        return "mujoco" if str(device).startswith("cuda") else "featherstone"
+        return "chain"
 
     def resolved_substeps(self, device: str) -> int:
         """Substeps per control step for the solver used on ``device``."""

@@ -8,7 +8,7 @@ from reference import chain_frames, transform7_to_matrix
 from modsnake_warp import SnakeSpec
 from modsnake_warp.sim import Sim
 
-SOLVERS = ["featherstone", "mujoco"]
+SOLVERS = ["featherstone", "mujoco", "chain"]
 
 
 def random_targets(gen, shape, low, high):
@@ -139,8 +139,9 @@ def test_too_coarse_featherstone_step_is_refused_before_it_goes_nan():
 
     # 5 substeps (4 ms) went NaN within 30 control steps when measured; the check names the field and the fix.
     with pytest.raises(SpecError, match=r"SnakeSpec.substeps: 5 .*allowed: substeps >= \d+"):
-        Sim(SnakeSpec(substeps=5, graph_capture=False), num_worlds=1)
+        Sim(SnakeSpec(substeps=5, graph_capture=False, solver="featherstone"), num_worlds=1)
     Sim(SnakeSpec(substeps=5, graph_capture=False, solver="mujoco"), num_worlds=1)  # implicit drives: fine
+    Sim(SnakeSpec(substeps=5, graph_capture=False, solver="chain"), num_worlds=1)
 
 
 def test_post_step_callbacks_see_every_control_step_until_removed(device):

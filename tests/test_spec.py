@@ -10,8 +10,11 @@ def test_defaults():
     assert (s.n, s.k, s.dof) == (2, 6, 12)
     assert s.link_length == 0.1 and s.limit_lower == -1.5 and s.limit_upper == 1.5
     assert s.armature == 0.01 and s.control_hz == 50.0
-    assert s.resolved_solver("cpu") == "featherstone" and s.resolved_solver("cuda:0") == "mujoco"
-    assert s.resolved_substeps("cpu") == 10 and s.resolved_substeps("cuda:0") == 4
+    assert s.resolved_solver("cpu") == "chain" and s.resolved_solver("cuda:0") == "chain"
+    assert s.replace(solver="featherstone").resolved_solver("cpu") == "featherstone"
+    assert s.resolved_substeps("cpu") == 2 and s.resolved_substeps("cuda:0") == 2
+    assert s.replace(solver="featherstone").resolved_substeps("cpu") == 10
+    assert s.replace(solver="mujoco").resolved_substeps("cuda:0") == 4
     assert [s.axis_of(j) for j in range(6)] == ["z", "y", "z", "y", "z", "y"]
 
 
