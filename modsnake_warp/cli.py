@@ -71,8 +71,10 @@ def cmd_pipeline(args) -> int:
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
     print(f"[pipeline] layer 1: the local fold policy -> {local_dir}", flush=True)
     lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed)
-    print(f"[pipeline] layer 2: the global theta policy over the frozen local one -> {global_dir}", flush=True)
-    train_global(global_dir, local_dir, device=device, overrides=overrides, seed=args.seed)
+    print(f"[pipeline] layer 2: the global theta policy over the frozen local one on {args.folds} folds -> "
+          f"{global_dir}", flush=True)
+    train_global(global_dir, local_dir, device=device, overrides={**overrides, "spec": {"n": args.folds}},
+                 seed=args.seed)
     from .train.ppo import dist_ranks
 
     if dist_ranks()[0] != 0:
@@ -127,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.add_argument("--out", default="runs/pipeline", help="output directory (default runs/pipeline)")
     pipe.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     pipe.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+    pipe.add_argument("--folds", type=positive_int("--folds"), default=2,
+                      help="folds n of the snake layer 2 reuses the fold policy on (default 2)")
     pipe.set_defaults(func=cmd_pipeline)
 
     tr = sub.add_parser("train", help="train one stage from its preset")
