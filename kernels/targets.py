@@ -51,12 +51,14 @@ def apply_fold_actions(
     action: wp.array[float],
     command: wp.array[float],
 ):
-    """raw_action [W*n*k] policy output -> action [W*n*k] clipped to +-clip, command [W*n*k] rad:
+    """raw_action [W*n*k] policy output -> action [W*n*k] clipped to +-clip (NaN -> 0), command [W*n*k] rad:
     delta=1: command += scale * action, else command = mid + action / clip * half-range; both kept in [low, high]."""
     tid = wp.tid()
-    a = wp.clamp(raw_action[tid], -clip, clip)
+    a = raw_action[tid]
+    # Test NaN before clamping: clamp(NaN) returns a bound (-clip), which would turn a NaN into a full move.
     if wp.isnan(a):
         a = 0.0
+    a = wp.clamp(a, -clip, clip)
     action[tid] = a
     if delta != 0:
         c = command[tid] + scale * a

@@ -15,16 +15,24 @@ VALIDATION_SEED = 2_000_003
 def run_episodes(env, act) -> dict:
     """One full episode in every world of ``env`` (restarted, so the same goals every call) with ``act(obs_tensordict) -> actions``.
 
-    Returns ``success_rate``, ``mean_final_distance_m``, ``median_final_distance_m``, ``episodes`` and the
-    per-episode ``final_distance_m`` list.
+    Returns ``success_rate``, ``mean_final_distance_m``, ``median_final_distance_m``, ``episodes``,
+    ``diverged_episodes`` (failures with final distance inf) and the per-episode ``final_distance_m`` list.
     """
     obs = env.restart()
     goal_r = env.goal_in_mount().norm(dim=1).double().cpu()
+    # Every world's first episode end: the time-out at the last step, or earlier where a world diverged (the env
+    # restarts it at once and reports it done with final distance inf, a failure).
+    final = torch.full((env.num_envs,), float("nan"), dtype=torch.float64)
     for _ in range(env.max_episode_length):
         obs, _, dones, _ = env.step(act(obs))
-    if not bool(dones.all()):
+        dones = dones.cpu()
+        first = dones & final.isnan()
+        if bool(first.any()):
+            ended = torch.full_like(final, float("nan"))
+            ended[dones] = env.last_final_dist.double().cpu()
+            final[first] = ended[first]
+    if bool(final.isnan().any()):
         raise RuntimeError("evaluation env did not end every episode together; construct it fresh")
-    final = env.last_final_dist.double().cpu()
     thr = env.cfg.success_threshold
     ok = final < thr
     reach = float(env.spec.dof * env.spec.link_length)
@@ -40,6 +48,7 @@ def run_episodes(env, act) -> dict:
         "mean_final_distance_m": float(final.mean()),
         "median_final_distance_m": float(final.median()),
         "episodes": int(final.numel()),
+        "diverged_episodes": int(final.isinf().sum()),  # worlds whose physics went non-finite (failures)
         "success_threshold_m": thr,
         "success_by_goal_distance": bins,
         "final_distance_m": [round(float(x), 6) for x in final],

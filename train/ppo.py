@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import check_nan
 
 from modsnake_warp.validate import ConfigError
 
@@ -120,6 +121,7 @@ class PPOTrainer:
         if runner.is_distributed:
             alg.broadcast_parameters()  # every rank starts from rank 0's weights (and after a resume, too)
         runner.logger.init_logging_writer()
+        check = runner.cfg.get("check_for_nan", True)
         for _ in range(iterations):
             t0 = time.time()
             successes, rewards, task_rewards = [], [], []
@@ -127,6 +129,8 @@ class PPOTrainer:
                 for _ in range(runner.cfg["num_steps_per_env"]):
                     actions = alg.act(obs)
                     obs, rew, dones, extras = env.step(actions.to(env.device))
+                    if check:  # as rsl-rl's own loop: a NaN the env did not catch must stop the run, not train
+                        check_nan(obs, rew, dones)
                     obs, rew, dones = obs.to(runner.device), rew.to(runner.device), dones.to(runner.device)
                     alg.process_env_step(obs, rew, dones, extras)
                     runner.logger.process_env_step(rew, dones, extras, None)

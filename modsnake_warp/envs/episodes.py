@@ -6,8 +6,13 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
+from ..kernels.health import launch_flag_diverged_worlds
 from ..kernels.resets import launch_reset_reach_episodes
 from .config import ReachConfig
+
+#: A joint rate above this counts as diverged: drive targets slew at most SnakeSpec.max_target_rate (10 rad/s by
+#: default), so a healthy arm stays orders of magnitude below it; the next step of such a world is NaN. [rad/s]
+MAX_JOINT_RATE = 1.0e4
 
 
 def goal_and_init_ranges(spec, cfg) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -65,14 +70,45 @@ class ReachEpisodes:
         """Goals in world coordinates [num_envs, 3]."""
         return wp.to_torch(self._goal_world).view(self.num_envs, 3)
 
+    def diverged_worlds(self, reward: torch.Tensor) -> torch.Tensor:
+        """[W] bool: the worlds whose joint state or ``reward`` [W] is not finite (or whose joint rates exceed
+        :data:`MAX_JOINT_RATE`), checked by one Warp kernel over the sim's state."""
+        s = self.sim
+        if getattr(self, "_diverged", None) is None:  # allocated once, on the first step
+            self._diverged = wp.zeros(self.num_envs, dtype=wp.int32, device=s.device)
+            self._diverged_t = wp.to_torch(self._diverged)
+        launch_flag_diverged_worlds(
+            joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, reward=wp.from_torch(reward.contiguous()),
+            dof=self.spec.dof, max_abs_qd=MAX_JOINT_RATE, diverged=self._diverged, device=s.device,
+        )
+        return self._diverged_t.bool()
+
     def _finish_step(self, reward: torch.Tensor, log: dict):
-        """Count the step, judge and restart the episodes that end, return the VecEnv step tuple."""
+        """Count the step, judge and restart the episodes that end, return the VecEnv step tuple.
+
+        A world whose state went non-finite is restarted at once (a new episode, reward 0 for this step,
+        done but not a time-out, so PPO does not bootstrap from its garbage state) and counted in
+        ``log["/diverged_worlds"]`` and :attr:`diverged_total`; its episode counts as a failure (final
+        distance inf). Without this, one NaN world would poison the observation normaliser of all of them."""
         self.episode_length_buf += 1
-        done = self.episode_length_buf >= self.max_episode_length
-        log["/distance"] = self.dist.mean()
+        time_out = self.episode_length_buf >= self.max_episode_length
+        diverged = self.diverged_worlds(reward)
+        n_bad = int(diverged.sum())
+        self.diverged_total = getattr(self, "diverged_total", 0) + n_bad
+        log["/diverged_worlds"] = torch.tensor(float(n_bad))
+        done = time_out
+        if n_bad:
+            reward = reward.masked_fill(diverged, 0.0)
+            time_out = time_out & ~diverged
+            done = time_out | diverged
+            log["/distance"] = self.dist[~diverged].mean()
+        else:
+            log["/distance"] = self.dist.mean()
         if bool(done.any()):
-            log["/success_rate"] = (self.dist[done] < self.cfg.success_threshold).float().mean()
-            log["/final_distance"] = self.dist[done].mean()
-            self.last_final_dist = self.dist[done].clone()
+            final = self.dist.masked_fill(diverged, float("inf")) if n_bad else self.dist
+            if bool(time_out.any()):
+                log["/success_rate"] = (self.dist[time_out] < self.cfg.success_threshold).float().mean()
+                log["/final_distance"] = self.dist[time_out].mean()
+            self.last_final_dist = final[done].clone()
             self._reset(done)
-        return self.get_observations(), reward, done.clone(), {"time_outs": done.clone(), "log": log}
+        return self.get_observations(), reward, done.clone(), {"time_outs": time_out.clone(), "log": log}

@@ -83,6 +83,8 @@ def _worker(factory: EnvFactory, num_envs: int, rank: int, conn) -> None:
 
 #: Log keys averaged over the episodes that ended (not over all worlds).
 _PER_EPISODE_KEYS = ("/success_rate", "/final_distance")
+#: Log keys that are counts: summed over the workers.
+_SUMMED_KEYS = ("/diverged_worlds",)
 
 
 class ProcessVecEnv(VecEnv):
@@ -145,6 +147,9 @@ class ProcessVecEnv(VecEnv):
         sizes = [hi - lo for lo, hi in self._bounds]
         log: dict = {}
         for key in {k for lg, _ in results for k in lg}:
+            if key in _SUMMED_KEYS:
+                log[key] = torch.tensor(sum(lg.get(key, 0.0) for lg, _ in results))
+                continue
             per_episode = key in _PER_EPISODE_KEYS
             pairs = [(lg[key], nd if per_episode else n) for (lg, nd), n in zip(results, sizes) if key in lg]
             weight = sum(w for _, w in pairs)
