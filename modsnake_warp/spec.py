@@ -19,6 +19,11 @@ SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 GAIN_PROFILES = ("uniform", "inertia", "servo")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
+#: Featherstone's explicit drive: largest target_kd * dt / I and limit_kd * dt / I accepted. Measured with
+#: benchmarks/stability.py (docs/benchmarks.md): the smallest drive ratio that went NaN was 1.78, the smallest limit
+#: ratio that went NaN with the drive ratio below its bound 2.43 (joints that lag into their limits, uniform gains).
+DRIVE_KD_RATIO_MAX = 1.75
+LIMIT_KD_RATIO_MAX = 2.3
 
 
 class SpecError(ConfigError):
@@ -211,24 +216,35 @@ class SnakeSpec:
         return self.armature + smallest
 
     def check_explicit_stability(self, solver: str, substeps: int) -> None:
-        """Featherstone applies the PD drive explicitly: raise :class:`SpecError` where it would blow up.
+        """Featherstone applies the PD drive and the joint-limit spring explicitly: raise :class:`SpecError`
+        where it would blow up.
 
-        Explicit damping is stable for ``kd * dt / I < 2`` and the spring for ``ke * dt^2 / I < 4`` (I the
-        smallest joint inertia, dt the physics step). MuJoCo integrates the drives implicitly and is exempt.
+        With I the smallest joint inertia (:meth:`tip_inertia`; the inertia and servo profiles scale the gains
+        with the inertia each joint moves, armature included, so every joint has the tip's ratios) and dt the
+        physics step, it needs
+        ``target_kd * dt / I < DRIVE_KD_RATIO_MAX`` and ``limit_kd * dt / I < LIMIT_KD_RATIO_MAX``. One isolated
+        joint would be stable up to 2 for both; the chain's coupling and the drive switching off at a limit make
+        it go NaN earlier. The bounds are measured (``benchmarks/stability.py``, docs/benchmarks.md): over
+        armature 0.005-0.02, kd 4-16 and both gain profiles, no configuration accepted by them went NaN (the
+        default spec at 8 substeps did: ratios 1.89 and 2.36). MuJoCo integrates the drives implicitly and is
+        exempt.
         """
         if solver != "featherstone":
             return
         inertia = self.tip_inertia()
         dt = self.control_dt / substeps
         kd_ratio = self.target_kd * dt / inertia
+        limit_ratio = self.limit_kd * dt / inertia
         ke_ratio = self.target_ke * dt * dt / inertia
-        if kd_ratio >= 2.0 or ke_ratio >= 4.0:
-            need = math.ceil(max(self.target_kd * self.control_dt / (2.0 * inertia),
-                                 self.control_dt * math.sqrt(self.target_ke / (4.0 * inertia))))
+        if kd_ratio >= DRIVE_KD_RATIO_MAX or limit_ratio >= LIMIT_KD_RATIO_MAX or ke_ratio >= 4.0:
+            need = math.floor(max(self.target_kd * self.control_dt / (DRIVE_KD_RATIO_MAX * inertia),
+                                  self.limit_kd * self.control_dt / (LIMIT_KD_RATIO_MAX * inertia),
+                                  self.control_dt * math.sqrt(self.target_ke / (4.0 * inertia)))) + 1
             need += need % 2
             raise SpecError(
                 f"SnakeSpec.substeps: {substeps} gives dt={dt * 1e3:.2f} ms, too coarse for Featherstone's explicit "
-                f"drive (target_kd*dt/I={kd_ratio:.2f}, allowed < 2); allowed: substeps >= {need}, or more armature"
+                f"drive (target_kd*dt/I={kd_ratio:.2f}, allowed < {DRIVE_KD_RATIO_MAX}; limit_kd*dt/I="
+                f"{limit_ratio:.2f}, allowed < {LIMIT_KD_RATIO_MAX}); allowed: substeps >= {need}, or more armature"
             )
 
     def fold(self) -> "SnakeSpec":
