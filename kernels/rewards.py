@@ -20,6 +20,7 @@ def compute_reach_rewards(
     proximity_scale: float,
     w_progress: float,
     w_action_rate: float,
+    roll_action: int,
     prev_dist: wp.array2d[float],
     prev_action: wp.array[float],
     reward: wp.array2d[float],
@@ -27,7 +28,8 @@ def compute_reach_rewards(
 ):
     """dist [W, n] m, action [W*n*k] -> reward [W, n], terms [W, n, 4] (weighted, order of REWARD_TERMS).
 
-    prev_dist and prev_action are read, then overwritten with this step's dist and action.
+    prev_dist and prev_action are read, then overwritten with this step's dist and action (prev_action only if
+    roll_action != 0: an action held over several control steps is compared with the one before it each time).
     """
     env, fold = wp.tid()
     n = dist.shape[1]
@@ -37,7 +39,8 @@ def compute_reach_rewards(
     for j in range(k):
         da = action[j0 + j] - prev_action[j0 + j]
         rate += da * da
-        prev_action[j0 + j] = action[j0 + j]
+        if roll_action != 0:
+            prev_action[j0 + j] = action[j0 + j]
     t_dist = -w_distance * d
     t_prox = w_proximity * (1.0 - wp.tanh(d / proximity_scale))
     t_prog = w_progress * (prev_dist[env, fold] - d)
@@ -64,13 +67,16 @@ def launch_compute_reach_rewards(
     prev_action: wp.array,
     reward: wp.array2d,
     terms: wp.array3d,
+    roll_action: bool = True,
     device=None,
 ) -> None:
-    """Fill ``reward`` [W, n] and ``terms`` [W, n, 4]; roll ``prev_dist`` / ``prev_action`` forward."""
+    """Fill ``reward`` [W, n] and ``terms`` [W, n, 4]; roll ``prev_dist`` (and, with ``roll_action``,
+    ``prev_action``) forward. The caller of a held action passes ``roll_action=False`` and rolls it itself."""
     wp.launch(
         compute_reach_rewards,
         dim=dist.shape,
-        inputs=[dist, action, k, w_distance, w_proximity, proximity_scale, w_progress, w_action_rate],
+        inputs=[dist, action, k, w_distance, w_proximity, proximity_scale, w_progress, w_action_rate,
+                int(roll_action)],
         outputs=[prev_dist, prev_action, reward, terms],
         device=device or reward.device,
     )

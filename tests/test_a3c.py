@@ -10,9 +10,42 @@ from modsnake_warp.train.a3c import A3CConfig, ActorCritic, n_step_targets, trai
 def test_n_step_targets_reference():
     r = torch.tensor([[1.0], [2.0], [3.0]])
     d = torch.tensor([[0.0], [1.0], [0.0]])
-    got = n_step_targets(r, torch.zeros(3, 1), d, torch.tensor([10.0]), 0.5)
+    got = n_step_targets(r, torch.zeros(3, 1), d, torch.zeros(3, 1), torch.tensor([10.0]), 0.5)
     # t=2: 3 + 0.5*10 = 8; t=1 ends an episode: 2; t=0: 1 + 0.5*2 = 2
     assert torch.allclose(got, torch.tensor([[2.0], [2.0], [8.0]]))
+
+
+def n_step_reference(r, v, d, to, last, gamma):
+    """The slow way: for each t, sum the discounted rewards up to the first episode end or the horizon; a
+    time-out end adds gamma * V(s_end), the horizon adds gamma^(T-t) * last."""
+    T, out = len(r), []
+    for t in range(T):
+        g, disc = 0.0, 1.0
+        for u in range(t, T):
+            g += disc * r[u]
+            disc *= gamma
+            if d[u]:
+                g += disc * v[u] * to[u]  # a time-out is bootstrapped like PPO does, a true end is not
+                break
+        else:
+            g += disc * last
+        out.append(g)
+    return out
+
+
+def test_n_step_targets_bootstrap_time_outs_like_ppo():
+    gen = torch.Generator().manual_seed(0)
+    T, B, gamma = 6, 5, 0.9
+    r, v = torch.randn(T, B, generator=gen), torch.randn(T, B, generator=gen)
+    d = (torch.rand(T, B, generator=gen) < 0.3).float()
+    to = d * (torch.rand(T, B, generator=gen) < 0.6).float()  # some ends are time-outs, some terminal
+    last = torch.randn(B, generator=gen)
+    got = n_step_targets(r, v, d, to, last, gamma)
+    for b in range(B):
+        want = n_step_reference(r[:, b].tolist(), v[:, b].tolist(), d[:, b].tolist(), to[:, b].tolist(),
+                                float(last[b]), gamma)
+        assert torch.allclose(got[:, b], torch.tensor(want), atol=1e-5)
+    assert to.sum() > 0 and (d - to).sum() > 0  # both kinds of end occur
 
 
 def test_two_workers_update_the_shared_parameters():

@@ -142,6 +142,8 @@ def test_local_policy_stays_frozen_through_global_training(tiny_local_dir, tmp_p
     from modsnake_warp.train.presets import load_preset
 
     local = load_policy_dir(tiny_local_dir)
+    with open(os.path.join(tiny_local_dir, "policy.pt"), "rb") as f:
+        file_before = f.read()
     before = {k: v.clone() for k, v in local.policy.state_dict().items()}
     env = ReuseEnv(SnakeSpec(), local, num_envs=16, seed=0)
     preset = load_preset("global")
@@ -155,5 +157,26 @@ def test_local_policy_stays_frozen_through_global_training(tiny_local_dir, tmp_p
     assert frozen and not (frozen & held), "the global optimizer holds local-policy weights"
     assert any(not torch.equal(a, b) for a, b in zip(actor_before, trainer.alg.actor.parameters())), "global did not learn"
     assert not any(p.requires_grad for p in local.policy.parameters())
-    # The policy file on disk is unchanged too.
-    assert os.path.getsize(os.path.join(tiny_local_dir, "policy.pt")) > 0
+    # The policy file on disk is unchanged too, byte for byte.
+    with open(os.path.join(tiny_local_dir, "policy.pt"), "rb") as f:
+        assert f.read() == file_before and len(file_before) > 0
+
+
+def test_theta_action_rate_acts_with_its_configured_weight(tiny_local_dir):
+    from modsnake_warp.envs import ReachConfig
+
+    # Only the global action-rate term: the reward of a global step is -w * |theta - theta_prev|^2, whatever
+    # the decimation (theta is held over the global step's control steps; it was w / decimation before).
+    task = ReachConfig(w_distance=0.0, w_proximity=0.0, w_progress=0.0, w_action_rate=0.3)
+    cfg = ReuseConfig(decimation=5, w_local=0.0)
+    env = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir), task=task, reuse=cfg, num_envs=3, seed=0)
+    gen = torch.Generator().manual_seed(1)
+    prev = np.zeros((3, env.num_actions))
+    for _ in range(3):
+        a = torch.randn(3, env.num_actions, generator=gen) * 0.8
+        _, rew, _, extras = env.step(a)
+        th = a.clamp(-1, 1).numpy().astype(np.float64)
+        want = -0.3 * ((th - prev) ** 2).sum(1)
+        assert_allclose(rew.numpy(), want, rtol=1e-5, atol=1e-6)
+        assert_allclose(float(extras["log"]["/reward/action_rate"]), want.mean(), rtol=1e-5)
+        prev = th

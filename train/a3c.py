@@ -126,12 +126,17 @@ class SharedAdam(torch.optim.Adam):
                     v.share_memory_()
 
 
-def n_step_targets(rewards, values, dones, last_value, gamma: float) -> torch.Tensor:
-    """Discounted n-step returns [T, B], bootstrapped from ``last_value`` and cut at episode ends."""
+def n_step_targets(rewards, values, dones, time_outs, last_value, gamma: float) -> torch.Tensor:
+    """Discounted n-step returns [T, B], bootstrapped from ``last_value`` and cut at episode ends.
+
+    An episode that ends by time-out (``time_outs`` [T, B], 1.0 where it does) is not a terminal state: its
+    return is bootstrapped with ``gamma * values[t]`` (the value of the state the last action was taken in,
+    since the env hands back the next episode's first observation), as rsl-rl's PPO does."""
     out = torch.zeros_like(rewards)
     ret = last_value
     for t in reversed(range(rewards.shape[0])):
-        ret = rewards[t] + gamma * (1.0 - dones[t]) * ret
+        r = rewards[t] + gamma * values[t] * time_outs[t]
+        ret = r + gamma * (1.0 - dones[t]) * ret
         out[t] = ret
     return out
 
@@ -154,13 +159,14 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
     ready.wait()  # start together: building Newton worlds takes seconds, and a small budget would go to one worker
     while counter.value < cfg.total_env_steps:
         local.load_state_dict(shared.state_dict())
-        logps, values, rewards, dones, entropies = [], [], [], [], []
+        logps, values, rewards, dones, time_outs, entropies = [], [], [], [], [], []
         for _ in range(cfg.n_steps):
             shared.obs_norm.update(obs)
             dist, value = local(obs)
             action = dist.sample()
-            obs, rew, done, _ = env.step(action.detach())
+            obs, rew, done, extras = env.step(action.detach())
             obs = obs["policy"]
+            time_outs.append(extras["time_outs"].float())
             logps.append(dist.log_prob(action).sum(-1))
             entropies.append(dist.entropy().sum(-1))
             values.append(value)
@@ -169,7 +175,8 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
         with torch.no_grad():
             _, last_value = local(obs)
         values_t = torch.stack(values)
-        targets = n_step_targets(torch.stack(rewards), values_t.detach(), torch.stack(dones), last_value, cfg.gamma)
+        targets = n_step_targets(torch.stack(rewards), values_t.detach(), torch.stack(dones), torch.stack(time_outs),
+                                 last_value, cfg.gamma)
         adv = targets - values_t
         loss = (-(torch.stack(logps) * adv.detach()).mean() + cfg.value_coef * adv.pow(2).mean()
                 - cfg.entropy_coef * torch.stack(entropies).mean())

@@ -69,13 +69,15 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
             err_scale=self.cfg.err_scale, obs=self._obs, dist=self._dist, device=s.device,
         )
 
-    def _global_reward(self) -> None:
+    def _global_reward(self, roll_action: bool = True) -> None:
+        # ReuseEnv holds theta over `decimation` control steps and rolls the previous action once per global step
+        # itself: rolled here, every control step after the first would see a zero rate (the weight / decimation).
         c = self.cfg
         launch_compute_reach_rewards(
             dist=self._dist, action=self._policy_action, k=self.spec.n * self._per_fold, w_distance=c.w_distance,
             w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
             w_action_rate=c.w_action_rate, prev_dist=self._prev_dist, prev_action=self._prev_policy_action,
-            reward=self._reward, terms=self._terms, device=self.sim.device,
+            reward=self._reward, terms=self._terms, roll_action=roll_action, device=self.sim.device,
         )
 
     def _reset(self, mask: torch.Tensor) -> None:

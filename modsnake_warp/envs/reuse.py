@@ -99,7 +99,7 @@ class ReuseEnv(SnakeReachBase):
                 reward=self._local_reward, terms=self._local_terms, device=s.device,
             )
             self._observe_global()
-            self._global_reward()
+            self._global_reward(roll_action=False)
             total += self.reward + r.w_local * self.local_reward.sum(1)
             global_terms += self.terms.mean(0)
             local_terms += self.local_terms.sum(1).mean(0)
