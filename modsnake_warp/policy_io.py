@@ -1,7 +1,8 @@
 """Trained policy directories: what `modsnake train` writes and what eval / layer 2 load.
 
 A directory holds ``policy.pt`` (TorchScript, observation normalizer baked in: [B, obs_dim] -> [B, actions],
-loadable with torch alone), ``model.pt`` (the rsl-rl checkpoint, for resuming), ``spec.json``, ``config.json``
+loadable with torch alone), ``policy.onnx`` (the same policy as ONNX, dynamic batch, see
+:mod:`modsnake_warp.export_onnx`), ``model.pt`` (the rsl-rl checkpoint, for resuming), ``spec.json``, ``config.json``
 and ``metrics.json``.
 """
 

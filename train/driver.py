@@ -13,6 +13,7 @@ import torch
 from modsnake_warp.envs import ReachConfig, ReuseConfig
 from modsnake_warp.envs.stages import STAGES, build_env, get_stage
 from modsnake_warp.evaluate import HELD_OUT_SEED, VALIDATION_SEED, run_episodes
+from modsnake_warp.export_onnx import export_onnx, export_rsl_policy_onnx
 from modsnake_warp.policy_io import load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
@@ -186,6 +187,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
             trainer.state = st
         selected = best["iteration"]
     trainer.runner.export_policy_to_jit(run.path, os.path.basename(run.policy))
+    export_rsl_policy_onnx(trainer.runner, run.path)  # the same actor for runtimes without torch
     test_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
     final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
     s90, t90 = steps_to(st.history, 0.9)
@@ -296,6 +298,7 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
         progress.say(f"judged {len(snapshots)} snapshots on {curve.episodes} held-out goals: {rates}")
     traced = torch.jit.trace(actor, torch.zeros(1, obs_dim))
     traced.save(run.policy)  # pyright: ignore[reportAttributeAccessIssue]  (trace's return type is a union)
+    export_onnx(actor, obs_dim, os.path.join(run.path, "policy.onnx"))
     test_env = build_env("a3c", spec, config, preset["eval_episodes"], "cpu", HELD_OUT_SEED, held_out=True)
     with torch.no_grad():
         final = run_episodes(test_env, lambda obs: actor(obs["policy"]))
