@@ -8,6 +8,7 @@ import os
 import sys
 
 from .bench.cli import add_bench_command
+from .render import add_render_command
 from .envs.stages import STAGES
 from .runtime import parse_sets, positive_int, setup_runtime, step_count
 from .usd.cli import add_usd_commands
@@ -179,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.set_defaults(func=cmd_compare)
 
     add_usd_commands(sub)
+    add_render_command(sub)
     add_bench_command(sub)
     return p
 

@@ -87,7 +87,7 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
           build=_reuse_env),
     Stage(name="flat", help="one policy on all joints (PPO baseline)", entry_point="modsnake_warp.envs.flat:FlatEnv",
           preset=FLAT_PRESET,
-          trainer="ppo", fold_only=False, bench_kind="flat", compare_method="flat", build=_flat_env),
+          trainer="ppo", fold_only=False, random_rollout=True, bench_kind="flat", compare_method="flat", build=_flat_env),
     # Both baselines act on all joints of the same task: A3C trains in the flat env.
     Stage(name="a3c", help="the A3C baseline", entry_point="modsnake_warp.envs.flat:FlatEnv",
           preset=A3C_PRESET, trainer="a3c", fold_only=False,

@@ -155,15 +155,13 @@ def _random_act(env, seed: int):
     return act
 
 
-def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str = "cpu", seed: int | None = None,
-                *, stage: str | None = None, folds: int | None = None, joints: int | None = None) -> Recording:
-    """Roll out the policy in ``policy_dir`` (or random actions when None) and record it.
+def build_rollout_env(policy_dir: str | None, envs: int, device: str = "cpu", seed: int | None = None, *,
+                      stage: str | None = None, folds: int | None = None, joints: int | None = None):
+    """The env and action function of a rollout: ``(env, act, stage, seed)``; see :func:`run_rollout`.
 
-    ``envs`` environments for ``seconds`` (``seconds * control_hz`` control steps), goals from ``seed``
-    (default: the held-out seed of ``modsnake eval``). With a policy the snake is the policy's own spec,
-    with ``folds`` / ``joints`` replacing n / k when given (refused if the folds then differ from training);
-    for random actions it is the default spec with those replacements, in ``stage`` (default "local").
-    """
+    With ``policy_dir`` None (random actions) the stage defaults to "local" (one grounded fold) unless
+    ``folds`` > 1 asks for more folds: then "flat" (random joint targets on the whole n-fold snake). A
+    fold-only stage with ``folds`` > 1 is refused instead of silently simulating one fold."""
     from ..evaluate import HELD_OUT_SEED
 
     _check_envs(envs)
@@ -183,14 +181,33 @@ def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str =
         spec = pol.spec.replace(**changes)
         pol.check_fold_matches(spec)
     else:
-        stage = stage or "local"
+        stage = stage or ("flat" if (folds or 1) > 1 else "local")
         spec = SnakeSpec(**changes)
     if stage not in ROLLOUT_ENVS:
         what = f"{policy_dir} is a {stage!r} policy" if pol is not None else f"--stage: got {stage!r}"
         raise ConfigError(f"{what}, which has no rollout export yet; allowed stages: {sorted(ROLLOUT_ENVS)}")
-    steps = rollout_steps(seconds, spec.control_hz)
+    if STAGES[stage].fold_only and (folds or 1) > 1:
+        raise ConfigError(f"--folds: got {folds} for the {stage} stage, allowed: 1 (one grounded fold; "
+                          "--stage flat for random actions on an n-fold snake)")
     env = stage_env(spec, pol, envs, device, seed, stage=stage)
     act = _policy_act(pol, env) if pol is not None else _random_act(env, seed)
+    return env, act, stage, seed
+
+
+def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str = "cpu", seed: int | None = None,
+                *, stage: str | None = None, folds: int | None = None, joints: int | None = None) -> Recording:
+    """Roll out the policy in ``policy_dir`` (or random actions when None) and record it.
+
+    ``envs`` environments for ``seconds`` (``seconds * control_hz`` control steps), goals from ``seed``
+    (default: the held-out seed of ``modsnake eval``). With a policy the snake is the policy's own spec,
+    with ``folds`` / ``joints`` replacing n / k when given (refused if the folds then differ from training);
+    for random actions it is the default spec with those replacements, in ``stage`` (default "local", or
+    "flat" when ``folds`` > 1).
+    """
+    _check_envs(envs)
+    rollout_steps(seconds, SnakeSpec(**_size_changes(folds, joints)).control_hz)  # bad --seconds: before building
+    env, act, stage, seed = build_rollout_env(policy_dir, envs, device, seed, stage=stage, folds=folds, joints=joints)
+    steps = rollout_steps(seconds, env.spec.control_hz)
     poses, goals = record_rollout(env, act, steps)
     return Recording(link_poses=poses, goals=goals, spec=env.spec, control_hz=env.spec.control_hz, stage=stage,
                      seed=seed)
@@ -262,11 +279,12 @@ def add_usd_commands(subparsers) -> None:
     ex.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     ex.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed of eval)")
     ex.add_argument("--stage", default=None, help=f"env to roll out, one of {sorted(ROLLOUT_ENVS)} "
-                    "(default: the policy's stage; local for --random)")
+                    "(default: the policy's stage; for --random local, or flat with --folds > 1)")
     ex.add_argument("--folds", type=int, default=None, help="folds n (default: the policy's, 2 for --random)")
     ex.add_argument("--joints", type=int, default=None, help="joints per fold k (default: the policy's, 6 for --random)")
     ex.add_argument("--spacing", type=float, default=None, help="distance between envs along x [m] (default: 2 reaches + 0.3)")
     ex.set_defaults(func=cmd_export_usd)
 
 
-__all__ = ["ROLLOUT_ENVS", "Recording", "add_usd_commands", "export_policy_rollout", "record_rollout", "run_rollout"]
+__all__ = ["ROLLOUT_ENVS", "Recording", "add_usd_commands", "build_rollout_env", "export_policy_rollout",
+           "record_rollout", "run_rollout"]
