@@ -18,8 +18,15 @@ from .envs.config import ReachConfig
 from .spec import SnakeSpec
 from .validate import ConfigError
 
-#: SnakeSpec fields that change what a fold policy sees or commands; they must match to reuse it.
-FOLD_FIELDS = ("k", "link_length", "link_radius", "axis_pattern", "limit_lower", "limit_upper", "target_margin")
+#: SnakeSpec fields that change what a fold policy sees or commands (geometry, limits) or how its joints answer
+#: (control rate, drive gains and profile, armature, target slew rate, gravity): they must match to reuse it.
+#: Not here: n (the reuse itself), base_pose, the solver and its substeps, the joint-limit spring and graph
+#: capture, which a user may change to test a policy (e.g. ``eval --set spec.solver=mujoco``).
+FOLD_FIELDS = ("k", "link_length", "link_radius", "link_density", "axis_pattern", "limit_lower", "limit_upper",
+               "target_margin", "control_hz", "gain_profile", "target_ke", "target_kd", "armature",
+               "max_target_rate", "gravity", "gravity_compensation")
+#: The stages a policy directory may hold.
+POLICY_STAGES = ("local", "global", "flat", "a3c")
 
 
 @dataclass
@@ -63,13 +70,73 @@ def _read_json(path: str, what: str):
         raise ConfigError(f"policy: {path} is not valid JSON ({e})") from None
 
 
+def _read_object(path: str, what: str) -> dict:
+    obj = _read_json(path, what)
+    if not isinstance(obj, dict):
+        raise ConfigError(f"policy: {path} holds a JSON {type(obj).__name__}, allowed: a JSON object "
+                          "(a file written by 'modsnake train')")
+    return obj
+
+
+def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int]:
+    """(observation size, action size) of a ``stage`` policy on ``spec`` (a global one's from its ``reuse``)."""
+    from .envs.config import ReuseConfig
+    from .kernels.observations import fold_obs_dim, global_obs_dim
+
+    if stage == "local":
+        return fold_obs_dim(spec.k), spec.k
+    if stage == "global":
+        P = ReuseConfig.from_dict(config.get("reuse", {})).theta_per_fold(spec.k)
+        return global_obs_dim(spec.n, spec.k, P), spec.n * P
+    return global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # flat and a3c act on every joint
+
+
+def _check_policy_sizes(policy, file: str, stage: str, spec: SnakeSpec, config: dict) -> None:
+    """Run the policy once on zeros of the size spec.json implies; a mismatch is one line naming the file."""
+    obs_dim, act_dim = policy_io_sizes(stage, spec, config)
+    where = (f"policy: {file} does not fit its spec.json / config.json (a {stage} policy of n={spec.n}, "
+             f"k={spec.k} takes [B, {obs_dim}] and returns [B, {act_dim}])")
+    try:
+        with torch.inference_mode():
+            out = policy(torch.zeros(2, obs_dim, device=next(iter(policy.parameters()), torch.zeros(())).device))
+    except Exception as e:  # noqa: BLE001  (TorchScript raises RuntimeError on a shape mismatch)
+        raise ConfigError(f"{where}: it fails on that input ({type(e).__name__}); allowed: the files of one "
+                          "'modsnake train' run") from None
+    if not isinstance(out, torch.Tensor) or tuple(out.shape) != (2, act_dim):
+        got = tuple(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
+        raise ConfigError(f"{where}: it returns {got} for a batch of 2; allowed: the files of one 'modsnake train' run")
+
+
 def load_policy_dir(path: str, device: str = "cpu") -> PolicyDir:
-    """Load a policy directory; a missing or corrupt piece raises ConfigError naming it."""
+    """Load a policy directory; a missing, corrupt or disagreeing piece raises ConfigError naming the file.
+
+    Besides each file's shape (config.json and spec.json JSON objects, spec and task fields valid), the
+    policy is run once on a zero observation of the size spec.json implies for its stage, so a policy.pt from
+    another run (or a spec.json edited to another n or k) is caught here, not as a tensor-size error later."""
     if not os.path.isdir(path):
         raise ConfigError(f"--policy: {path} is not a directory, allowed: a directory written by 'modsnake train'")
-    config = _read_json(os.path.join(path, "config.json"), "config.json")
-    spec = SnakeSpec.from_dict(_read_json(os.path.join(path, "spec.json"), "spec.json"))
-    reach = ReachConfig.from_dict(config.get("reach", {}))
+    config_file, spec_file = os.path.join(path, "config.json"), os.path.join(path, "spec.json")
+    config = _read_object(config_file, "config.json")
+    stage = config.get("stage", "local")
+    if stage not in POLICY_STAGES:
+        raise ConfigError(f"policy: {config_file}: stage is {stage!r}, allowed: {POLICY_STAGES}")
+    try:
+        spec = SnakeSpec.from_dict(_read_object(spec_file, "spec.json"))
+    except ConfigError as e:
+        if str(e).startswith("policy: "):
+            raise
+        raise ConfigError(f"policy: {spec_file}: {e}") from None
+    try:
+        reach = ReachConfig.from_dict(config.get("reach", {}))
+        if stage == "global":
+            from .envs.config import ReuseConfig
+
+            ReuseConfig.from_dict(config.get("reuse", {}))
+    except ConfigError as e:
+        raise ConfigError(f"policy: {config_file}: {e}") from None
+    if stage == "local" and spec.n != 1:
+        raise ConfigError(f"policy: {spec_file}: SnakeSpec.n is {spec.n} for a local policy, allowed: 1 (one "
+                          "grounded fold)")
     file = os.path.join(path, "policy.pt")
     if not os.path.isfile(file):
         raise ConfigError(f"policy: policy.pt missing at {file}, allowed: a directory written by 'modsnake train'")
@@ -79,5 +146,5 @@ def load_policy_dir(path: str, device: str = "cpu") -> PolicyDir:
             p.requires_grad_(False)
     except Exception as e:  # TorchScript raises RuntimeError, ValueError, ... on a bad file
         raise ConfigError(f"policy: {file} is not a TorchScript policy ({type(e).__name__})") from None
-    return PolicyDir(path=path, stage=config.get("stage", "local"), spec=spec, reach=reach, config=config,
-                     policy=policy)
+    _check_policy_sizes(policy, file, stage, spec, config)
+    return PolicyDir(path=path, stage=stage, spec=spec, reach=reach, config=config, policy=policy)

@@ -19,6 +19,22 @@ SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 GAIN_PROFILES = ("uniform", "inertia", "servo")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
+#: Upper bounds a real run could want (a serpentine arm of up to 64 x 64 joints, a controller of up to 1 kHz);
+#: a value past them is a typo that would otherwise hang (control_hz=1e9: 2e9 steps per episode) or run out of
+#: memory. [-, -, -]
+MAX_FOLDS, MAX_JOINTS_PER_FOLD, MAX_SUBSTEPS = 64, 64, 1000
+UPPER_BOUNDS = {
+    "link_length": 10.0,  # [m]
+    "link_radius": 1.0,  # [m]
+    "link_density": 1.0e5,  # [kg/m^3] (osmium is 2.3e4)
+    "max_target_rate": 1.0e3,  # [rad/s]
+    "target_ke": 1.0e7,  # [N m / rad]
+    "target_kd": 1.0e5,  # [N m s / rad]
+    "limit_ke": 1.0e8,  # [N m / rad]
+    "limit_kd": 1.0e6,  # [N m s / rad]
+    "armature": 1.0e3,  # [kg m^2]
+    "control_hz": 1.0e3,  # [Hz]
+}
 #: Featherstone's explicit drive: largest target_kd * dt / I and limit_kd * dt / I accepted. Measured with
 #: benchmarks/stability.py (docs/benchmarks.md): the smallest drive ratio that went NaN was 1.78, the smallest limit
 #: ratio that went NaN with the drive ratio below its bound 2.43 (joints that lag into their limits, uniform gains).
@@ -78,8 +94,11 @@ class SnakeSpec:
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
         """Raise :class:`SpecError` naming the first field that is out of range."""
-        v.int_at_least("SnakeSpec.n", self.n, 1)
-        v.int_at_least("SnakeSpec.k", self.k, 1)
+        v.int_in_range("SnakeSpec.n", self.n, 1, MAX_FOLDS)
+        v.int_in_range("SnakeSpec.k", self.k, 1, MAX_JOINTS_PER_FOLD)
+        for name, high in UPPER_BOUNDS.items():  # an upper bound on every rate, size and gain (typos like 1e9)
+            v.finite(f"SnakeSpec.{name}", getattr(self, name))
+            v.at_most(f"SnakeSpec.{name}", getattr(self, name), high)
         v.positive("SnakeSpec.link_length", self.link_length)
         v.positive("SnakeSpec.link_radius", self.link_radius)
         v.positive("SnakeSpec.link_density", self.link_density)
@@ -116,7 +135,7 @@ class SnakeSpec:
         if self.solver not in SOLVERS:
             raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
         if self.substeps is not None:
-            v.int_at_least("SnakeSpec.substeps", self.substeps, 1)
+            v.int_in_range("SnakeSpec.substeps", self.substeps, 1, MAX_SUBSTEPS)
             if self.graph_capture and self.substeps % 2 and self.solver != "chain":  # chain steps in place
                 raise SpecError(
                     f"SnakeSpec.substeps: got {self.substeps}, allowed: an even number >= 2 while graph_capture "

@@ -16,6 +16,19 @@ def int_at_least(where: str, value, low: int) -> None:
         raise ConfigError(f"{where}: got {value!r}, allowed: an integer >= {low}")
 
 
+def int_in_range(where: str, value, low: int, high: int) -> None:
+    """``value`` must be an int (not bool) in [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f"{where}: got {value!r}, allowed: an integer in [{low}, {high}]")
+
+
+def at_most(where: str, value, high: float) -> None:
+    """``value`` (already checked to be a finite number) must be <= ``high``: the upper bound a real run could
+    want, so a typo such as 1e9 fails here instead of hanging or exhausting memory later."""
+    if value > high:
+        raise ConfigError(f"{where}: got {value!r}, allowed: <= {high:g}")
+
+
 def finite(where: str, value) -> None:
     """``value`` must be a finite real number."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):

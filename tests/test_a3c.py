@@ -83,4 +83,4 @@ def test_train_a3c_cli_writes_a_policy_that_evaluates(tmp_path, capsys):
     assert main(["train", "a3c", "--iterations", "3", "--out", out]) == 2
     assert "--iterations: not used by a3c" in capsys.readouterr().err
     assert main(["train", "a3c", "--set", "a3c.workers=0", "--out", out]) == 2
-    assert "A3CConfig.workers: got 0, allowed: an integer >= 1" in capsys.readouterr().err
+    assert "A3CConfig.workers: got 0, allowed: an integer in [1, 64]" in capsys.readouterr().err

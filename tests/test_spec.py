@@ -21,8 +21,9 @@ def test_defaults():
 @pytest.mark.parametrize(
     "changes, field, allowed",
     [
-        ({"n": 0}, "n", ">= 1"),
-        ({"k": 0}, "k", ">= 1"),
+        ({"n": 0}, "n", "[1, 64]"),
+        ({"k": 0}, "k", "[1, 64]"),
+        ({"n": 10**6}, "n", "[1, 64]"),
         ({"n": 1.5}, "n", "integer"),
         ({"k": True}, "k", "integer"),
         ({"link_length": 0.0}, "link_length", "> 0"),
@@ -43,9 +44,16 @@ def test_defaults():
         ({"base_pose": (0, 0, 0, 0, 0, 0, 2)}, "base_pose", "quaternion norm"),
         ({"gravity": "yes"}, "gravity", "True or False"),
         ({"solver": "xpbd"}, "solver", "'featherstone'"),
-        ({"substeps": 0}, "substeps", ">= 1"),
+        ({"substeps": 0}, "substeps", "[1, 1000]"),
+        ({"substeps": 10**6}, "substeps", "[1, 1000]"),
         ({"substeps": 5}, "substeps", "even"),
         ({"control_hz": 0.0}, "control_hz", "> 0"),
+        # Upper bounds: a typo fails at once instead of hanging (control_hz=1e9: 2e9 steps per episode).
+        ({"control_hz": 1e9}, "control_hz", "<= 1000"),
+        ({"link_length": 1e3}, "link_length", "<= 10"),
+        ({"target_ke": 1e12}, "target_ke", "<= 1e+07"),
+        ({"max_target_rate": float("inf")}, "max_target_rate", "finite"),
+        ({"armature": 1e6}, "armature", "<= 1000"),
     ],
 )
 def test_bad_values_name_field_and_range(changes, field, allowed):

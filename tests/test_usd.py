@@ -332,7 +332,7 @@ def test_bad_input_is_a_clear_error_and_leaves_no_file(tmp_path):
         (["--random", "--stage", "bogus", "--out", str(out / "x.usda")], lit("allowed stages: ['flat', 'global', 'local']")),
         (["--random", "--stage", "global", "--out", str(out / "x.usda")], lit("'global' needs --policy")),
         (["--policy", pol_dir, "--joints", "5", "--out", str(out / "x.usda")], lit("SnakeSpec.k is 5")),
-        (["--policy", wrong_dir, "--out", str(keep)], "--policy: .*does not take this env's observations"),
+        (["--policy", wrong_dir, "--out", str(keep)], "policy: .*wrong/policy.pt does not fit its spec.json"),
         (["--policy", str(tmp_path / "nope"), "--out", str(out / "x.usda")], "--policy: .* is not a directory"),
         (["--policy", global_dir, "--folds", "3", "--out", str(out / "x.usda")], "--folds: got 3 .*allowed: 2"),
         (["--policy", pol_dir, "--stage", "global", "--out", str(out / "x.usda")], lit("--stage: got 'global'")),

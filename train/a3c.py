@@ -39,15 +39,20 @@ class A3CConfig:
         from modsnake_warp import validate as v
 
         self.hidden = tuple(self.hidden)
-        for name in ("workers", "worlds_per_worker", "n_steps", "total_env_steps"):
-            v.int_at_least(f"A3CConfig.{name}", getattr(self, name), 1)
-        if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
-            raise v.ConfigError(f"A3CConfig.hidden: got {self.hidden!r}, allowed: a non-empty list of integers >= 1")
-        for name in ("learning_rate", "init_std", "max_grad_norm"):
+        # Upper bounds a real run could want: a typo (1e9 workers) fails here, not in the spawn loop.
+        for name, high in (("workers", 64), ("worlds_per_worker", 1 << 20), ("n_steps", 10_000),
+                           ("total_env_steps", 10**11)):
+            v.int_in_range(f"A3CConfig.{name}", getattr(self, name), 1, high)
+        if not self.hidden or any(isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= 8192
+                                  for h in self.hidden):
+            raise v.ConfigError(f"A3CConfig.hidden: got {self.hidden!r}, allowed: a non-empty list of integers in "
+                                "[1, 8192]")
+        for name, high in (("learning_rate", 1.0), ("init_std", 10.0), ("max_grad_norm", 1.0e6)):
             v.positive(f"A3CConfig.{name}", getattr(self, name))
+            v.at_most(f"A3CConfig.{name}", getattr(self, name), high)
         v.in_range("A3CConfig.gamma", self.gamma, 0.0, 1.0)
-        v.non_negative("A3CConfig.entropy_coef", self.entropy_coef)
-        v.non_negative("A3CConfig.value_coef", self.value_coef)
+        v.in_range("A3CConfig.entropy_coef", self.entropy_coef, 0.0, 1.0e3)
+        v.in_range("A3CConfig.value_coef", self.value_coef, 0.0, 1.0e3)
 
 
 class RunningNorm(nn.Module):

@@ -9,6 +9,20 @@ from .. import validate as v
 from ..kernels.theta import DEFAULT_SEGMENT, Anchor, theta_width
 
 
+#: Upper bounds of ReachConfig's open-ended fields: what a real run could want.
+REACH_UPPER_BOUNDS = {
+    "episode_s": 60.0,  # [s] (3000 control steps at 50 Hz; evaluation runs whole episodes)
+    "success_threshold": 1.0,  # [m]
+    "action_scale": 3.2,  # [rad] (more than the whole joint range per step)
+    "action_clip": 100.0,  # [-]
+    "qd_scale": 100.0,  # [s]
+    "err_scale": 10.0,  # [m]
+    "near_goal_radius": 100.0,  # [m]
+    "w_distance": 1.0e3, "w_proximity": 1.0e3, "w_progress": 1.0e3, "w_action_rate": 1.0e3,  # [-]
+    "proximity_scale": 10.0,  # [m]
+}
+
+
 @dataclass(kw_only=True)
 class ReachConfig:
     """Reach task settings shared by the local, reuse and flat envs. Validated on construction."""
@@ -49,6 +63,8 @@ class ReachConfig:
         for name in ("w_distance", "w_proximity", "w_progress", "w_action_rate"):
             v.non_negative(f"ReachConfig.{name}", getattr(self, name))
         v.positive("ReachConfig.proximity_scale", self.proximity_scale)
+        for name, high in REACH_UPPER_BOUNDS.items():  # typos like episode_s=1e6 fail here, not hours later
+            v.at_most(f"ReachConfig.{name}", getattr(self, name), high)
 
     def held_out(self) -> "ReachConfig":
         """The same task without training-only curricula: what held-out evaluation runs."""
@@ -95,8 +111,11 @@ class ReuseConfig:
         v.positive("ReuseConfig.segment", self.segment)
         v.positive("ReuseConfig.gain_scale", self.gain_scale)
         v.positive("ReuseConfig.residual_scale", self.residual_scale)
-        v.int_at_least("ReuseConfig.decimation", self.decimation, 1)
+        v.int_in_range("ReuseConfig.decimation", self.decimation, 1, 1000)
         v.non_negative("ReuseConfig.w_local", self.w_local)
+        for name, high in (("subgoal_scale", 10.0), ("segment", 100.0), ("gain_scale", 10.0),
+                           ("residual_scale", 10.0), ("w_local", 1.0e3)):  # [m, m, -, -, -]
+            v.at_most(f"ReuseConfig.{name}", getattr(self, name), high)
 
     @property
     def has_gain(self) -> bool:
