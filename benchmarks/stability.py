@@ -47,7 +47,7 @@ def ratios(spec, substeps: int) -> dict:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--armature", type=float, nargs="+", default=[0.005, 0.01, 0.02])
     p.add_argument("--kd", type=float, nargs="+", default=[4.0, 8.0, 16.0])
     p.add_argument("--profiles", nargs="+", default=["inertia", "uniform"])
@@ -55,12 +55,12 @@ def main():
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--max-substeps", type=int, default=24)
     args = p.parse_args()
-    wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
 
-    SnakeSpec.check_explicit_stability = lambda self, *a: None  # measure the coarse runs instead of refusing them
+    # Measure the coarse runs instead of refusing them.
+    SnakeSpec.check_explicit_stability = lambda self, *a: None  # pyright: ignore[reportAttributeAccessIssue]
     for profile in args.profiles:
         for arm in args.armature:
             for kd in args.kd:

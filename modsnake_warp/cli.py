@@ -8,8 +8,8 @@ import os
 import sys
 
 from .bench.cli import add_bench_command
-from .render import add_render_command
 from .envs.stages import STAGES
+from .render import add_render_command
 from .runtime import parse_sets, positive_int, setup_runtime, step_count
 from .usd.cli import add_usd_commands
 from .validate import ConfigError

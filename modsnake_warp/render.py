@@ -15,10 +15,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from .spec import SnakeSpec
 from .validate import ConfigError
+
+if TYPE_CHECKING:
+    from mpl_toolkits.mplot3d import Axes3D
 
 #: Extensions ``render`` writes.
 RENDER_EXTENSIONS = (".gif", ".mp4")
@@ -33,7 +38,7 @@ class RenderRecording:
     points: np.ndarray  # [T, E, D + 1, 3]: joint positions (link origins) and the last tip
     goals: np.ndarray  # [T, E, 3]
     subgoals: np.ndarray | None  # [T, E, n, 3] each fold's sub-goal in world (layer 2 only)
-    spec: object  # the simulated SnakeSpec
+    spec: SnakeSpec  # the simulated snake
     stage: str
     dt: float  # time between frames [s]
 
@@ -111,8 +116,8 @@ def draw_frames(rec: RenderRecording, size_px: int = 360, trail: int = 12):
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from .usd.asset import fold_color
 
@@ -123,7 +128,7 @@ def draw_frames(rec: RenderRecording, size_px: int = 360, trail: int = 12):
     dpi = 100
     fig = Figure(figsize=(E * size_px / dpi, size_px / dpi), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(1, E, e + 1, projection="3d") for e in range(E)]
+    axes = [cast("Axes3D", fig.add_subplot(1, E, e + 1, projection="3d")) for e in range(E)]
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.86, wspace=0.0)
     legend = "goal: red star, sub-goal of each fold: x in its colour" if rec.subgoals is not None else "goal: red star"
     fig.text(0.5, 0.01, legend, ha="center", fontsize=7)

@@ -103,8 +103,8 @@ def test_run_episodes_counts_a_diverged_world_as_a_failure():
 
 
 def test_ppo_loop_stops_on_nan_from_the_env():
-    from modsnake_warp.train.presets import load_preset
     from modsnake_warp.train.ppo import PPOTrainer
+    from modsnake_warp.train.presets import load_preset
 
     env = LocalReachEnv(SnakeSpec(), num_envs=8, seed=0)
     step = env.step

@@ -27,7 +27,7 @@ def test_policy_onnx_matches_torchscript(tiny_local_dir, batch):
     obs_dim = int(inp.shape[1])
     obs = torch.randn(batch, obs_dim, generator=gen) * 2.0  # off the normaliser's mean: it must be inside both
     want = jit(obs).detach().numpy()
-    got = sess.run(None, {INPUT_NAME: obs.numpy()})[0]
+    got = np.asarray(sess.run(None, {INPUT_NAME: obs.numpy()})[0])
     assert got.shape == want.shape == (batch, 6)
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
 
@@ -41,7 +41,7 @@ def test_export_onnx_keeps_the_normaliser_and_checks(tmp_path):
     path = export_onnx(ac.actor, 20, str(tmp_path / "policy.onnx"))
     onnx.checker.check_model(onnx.load(path))
     obs = torch.randn(4096, 20) * 3.0 + 5.0
-    got = onnx_session(path).run(None, {INPUT_NAME: obs.numpy()})[0]
+    got = np.asarray(onnx_session(path).run(None, {INPUT_NAME: obs.numpy()})[0])
     with torch.no_grad():
         np.testing.assert_allclose(got, ac.actor(obs).numpy(), rtol=1e-5, atol=1e-5)
         # Without the normaliser the actions differ: the file must hold it.

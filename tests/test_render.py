@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
+from reference import transform7_to_matrix
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.envs import ReachConfig
@@ -15,13 +16,11 @@ from modsnake_warp.render import _rotate, render_rollout
 from modsnake_warp.usd.asset import fold_color
 from modsnake_warp.validate import ConfigError
 
-from reference import transform7_to_matrix
-
 
 def gif_frames(path):
     im = Image.open(path)
     frames = []
-    for i in range(im.n_frames):
+    for i in range(getattr(im, "n_frames", 1)):
         im.seek(i)
         frames.append(np.asarray(im.convert("RGB")))
     return frames

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from .. import validate as v
 from ..kernels.theta import DEFAULT_SEGMENT, Anchor, theta_width
 
-
 #: Upper bounds of ReachConfig's open-ended fields: what a real run could want.
 REACH_UPPER_BOUNDS = {
     "episode_s": 60.0,  # [s] (3000 control steps at 50 Hz; evaluation runs whole episodes)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 import warp as wp
 from tensordict import TensorDict
@@ -9,6 +11,10 @@ from tensordict import TensorDict
 from ..kernels.health import launch_flag_diverged_worlds
 from ..kernels.resets import launch_reset_reach_episodes
 from .config import ReachConfig
+
+if TYPE_CHECKING:
+    from ..sim import Sim
+    from ..spec import SnakeSpec
 
 #: A joint rate above this counts as diverged: drive targets slew at most SnakeSpec.max_target_rate (10 rad/s by
 #: default), so a healthy arm stays orders of magnitude below it; the next step of such a world is NaN. [rad/s]
@@ -52,6 +58,12 @@ class ReachEpisodes:
     device: torch.device
     _episode: wp.array
     _goal_world: wp.array
+    sim: Sim
+    spec: SnakeSpec
+    # Set here: the per-world divergence flags (allocated on the first step) and how many worlds diverged so far.
+    _diverged: wp.array | None = None
+    _diverged_t: torch.Tensor
+    diverged_total: int = 0
 
     def _reset(self, mask: torch.Tensor) -> None:
         raise NotImplementedError
@@ -74,11 +86,11 @@ class ReachEpisodes:
         """[W] bool: the worlds whose joint state or ``reward`` [W] is not finite (or whose joint rates exceed
         :data:`MAX_JOINT_RATE`), checked by one Warp kernel over the sim's state."""
         s = self.sim
-        if getattr(self, "_diverged", None) is None:  # allocated once, on the first step
+        if self._diverged is None:  # allocated once, on the first step
             self._diverged = wp.zeros(self.num_envs, dtype=wp.int32, device=s.device)
             self._diverged_t = wp.to_torch(self._diverged)
         launch_flag_diverged_worlds(
-            joint_q=s.state_0.joint_q, joint_qd=s.state_0.joint_qd, reward=wp.from_torch(reward.contiguous()),
+            joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp, reward=wp.from_torch(reward.contiguous()),
             dof=self.spec.dof, max_abs_qd=MAX_JOINT_RATE, diverged=self._diverged, device=s.device,
         )
         return self._diverged_t.bool()
@@ -94,7 +106,7 @@ class ReachEpisodes:
         time_out = self.episode_length_buf >= self.max_episode_length
         diverged = self.diverged_worlds(reward)
         n_bad = int(diverged.sum())
-        self.diverged_total = getattr(self, "diverged_total", 0) + n_bad
+        self.diverged_total += n_bad
         log["/diverged_worlds"] = torch.tensor(float(n_bad))
         done = time_out
         if n_bad:
