@@ -35,10 +35,11 @@ def cmd_train(args) -> int:
                                   "a3c.worlds_per_worker=N / a3c.workers=N")
         if args.resume:
             raise ConfigError("--resume: not supported by a3c yet")
-        train_a3c_stage(out, device=device, overrides=parse_sets(args.set), seed=args.seed)
+        train_a3c_stage(out, device=device, overrides=parse_sets(args.set), seed=args.seed, force=args.force)
         return 0
     train_stage(args.stage, out, device=device, overrides=parse_sets(args.set), seed=args.seed,
-                num_envs=args.num_envs, iterations=args.iterations, resume=args.resume, local_dir=args.local)
+                num_envs=args.num_envs, iterations=args.iterations, resume=args.resume, local_dir=args.local,
+                force=args.force)
     return 0
 
 
@@ -71,11 +72,11 @@ def cmd_pipeline(args) -> int:
     overrides = dict(QUICK) if args.quick else {}
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
     print(f"[pipeline] layer 1: the local fold policy -> {local_dir}", flush=True)
-    lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed)
+    lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed, force=args.force)
     print(f"[pipeline] layer 2: the global theta policy over the frozen local one on {args.folds} folds -> "
           f"{global_dir}", flush=True)
     train_global(global_dir, local_dir, device=device, overrides={**overrides, "spec": {"n": args.folds}},
-                 seed=args.seed)
+                 seed=args.seed, force=args.force)
     from .train.ppo import dist_ranks
 
     if dist_ranks()[0] != 0:
@@ -121,8 +122,33 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def version_line() -> str:
+    """``modsnake X (warp-lang Y, newton Z, torch T, rsl-rl-lib R)`` from the installed distributions."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def v(name):
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    deps = ", ".join(f"{n} {v(n)}" for n in ("warp-lang", "newton", "torch", "rsl-rl-lib"))
+    return f"modsnake {v('modsnake-warp')} ({deps})"
+
+
+class _Version(argparse.Action):
+    """``--version`` on one line (argparse's own action wraps it at the terminal width)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_line())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
+    p.add_argument("--version", action=_Version, nargs=0, help="print the version (and the key libraries') and exit")
+    p.add_argument("--verbose", action="store_true",
+                   help="show the libraries' routine notices (Warp's missing-CUDA-driver line, rsl-rl's git diff)")
     sub = p.add_subparsers(dest="command", required=True)
 
     pipe = sub.add_parser("pipeline", help="train layer 1 (and later layer 2), evaluate, report the success rate")
@@ -132,20 +158,32 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
     pipe.add_argument("--folds", type=positive_int("--folds"), default=2,
                       help="folds n of the snake layer 2 reuses the fold policy on (default 2)")
+    pipe.add_argument("--force", action="store_true", help="replace the policies a finished pipeline left in OUT")
     pipe.set_defaults(func=cmd_pipeline)
 
-    tr = sub.add_parser("train", help="train one stage from its preset")
-    tr.add_argument("stage", choices=list(STAGES), help="; ".join(f"{s.name} = {s.help}" for s in STAGES.values()))
-    tr.add_argument("--local", default=None, metavar="DIR", help="global only: the layer-1 policy directory to reuse")
-    tr.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
-    tr.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
-    tr.add_argument("--num-envs", type=positive_int("--num-envs"), default=None, help="parallel worlds")
-    tr.add_argument("--iterations", type=positive_int("--iterations"), default=None, help="PPO iterations")
-    tr.add_argument("--out", default=None, help="output directory (default runs/STAGE)")
-    tr.add_argument("--resume", action="store_true", help="continue from OUT/model.pt for --iterations more")
-    tr.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a preset key, e.g. reach.init_q_scale=0.5 or runner.algorithm.entropy_coef=0.01")
-    tr.set_defaults(func=cmd_train)
+    tr = sub.add_parser("train", help="train one stage from its preset",
+                        description="; ".join(f"{s.name} = {s.help}" for s in STAGES.values()))
+    stages = tr.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for entry in STAGES.values():
+        # One parser per stage, so each --help shows only the flags that stage takes; the others stay accepted
+        # (hidden) and get a one-line error that says what to use instead.
+        st = stages.add_parser(entry.name, help=entry.help, description=entry.help)
+        ppo = entry.trainer == "ppo"
+        st.add_argument("--local", default=None, metavar="DIR",
+                        help="the layer-1 policy directory to reuse (required)" if entry.needs_local else argparse.SUPPRESS)
+        st.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
+        st.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+        st.add_argument("--num-envs", type=positive_int("--num-envs"), default=None,
+                        help="parallel worlds" if ppo else argparse.SUPPRESS)
+        st.add_argument("--iterations", type=positive_int("--iterations"), default=None,
+                        help="PPO iterations" if ppo else argparse.SUPPRESS)
+        st.add_argument("--out", default=None, help=f"output directory (default runs/{entry.name})")
+        st.add_argument("--resume", action="store_true",
+                        help="continue from OUT/model.pt for --iterations more" if ppo else argparse.SUPPRESS)
+        st.add_argument("--force", action="store_true", help="replace the policy a finished run left in OUT")
+        example = "a3c.workers=2" if not ppo else "reach.init_q_scale=0.5 or runner.algorithm.entropy_coef=0.01"
+        st.add_argument("--set", action="append", metavar="KEY=VALUE", help=f"override a preset key, e.g. {example}")
+        st.set_defaults(func=cmd_train)
 
     ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals")
     ev.add_argument("--policy", required=True, help="a directory written by 'modsnake train'")
@@ -155,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--per-episode", action="store_true", help="include every final distance in the JSON")
     ev.add_argument("--set", action="append", metavar="spec.FIELD=VALUE",
-                    help="evaluate on a changed snake, e.g. spec.link_length=0.12 (refused if the folds differ)")
+                    help="evaluate on a changed simulation, e.g. spec.solver=mujoco (the other solver) or "
+                         "spec.substeps=20; fields that change the folds or their dynamics are refused")
     ev.set_defaults(func=cmd_eval)
 
     cp = sub.add_parser("compare", help="reuse vs flat PPO vs A3C under one env-step budget, over seeds: "
@@ -187,8 +226,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the `modsnake` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--verbose" in argv:  # accepted anywhere on the line (it is a top-level flag)
+        argv = ["--verbose", *[a for a in argv if a != "--verbose"]]
     args = build_parser().parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # a parallel comparison hands it to its children
+    if args.verbose:
+        from .runtime import set_verbose
+
+        set_verbose(True)
+    args.argv = argv  # a parallel comparison hands it to its children
     try:
         return args.func(args)
     except ConfigError as e:  # bad user input; any other exception is a bug and keeps its traceback

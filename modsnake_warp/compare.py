@@ -135,11 +135,12 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
                evaluate=zero_theta_stack)
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
     say(f"[compare] reuse seed {seed}: layer 1, {local_steps} steps -> {local_dir}")
-    lm = train_local(local_dir, device=device, overrides=quick, seed=seed, iterations=local_its, curve=c1)
+    # force: run_one has decided to (re)train this run (no matching curve.json), whatever an earlier one left.
+    lm = train_local(local_dir, device=device, overrides=quick, seed=seed, iterations=local_its, curve=c1, force=True)
     c2 = Curve(cfg.eval_every, cfg.eval_episodes, offset=lm["env_steps"], phase="layer 2")
     say(f"[compare] reuse seed {seed}: layer 2, {global_its} iterations -> {global_dir}")
     gm = train_global(global_dir, local_dir, device=device, overrides={**quick, "eval_every": 0}, seed=seed,
-                      iterations=global_its, curve=c2)
+                      iterations=global_its, curve=c2, force=True)
     return {"points": c1.points + c2.points, "rewards": c2.rewards, "final_success_rate": gm["success_rate"],
             "env_steps": lm["env_steps"] + gm["env_steps"], "layer1_env_steps": lm["env_steps"],
             "local_success_rate": lm["success_rate"], "train_wall_s": lm["train_wall_s"] + gm["train_wall_s"]}
@@ -155,7 +156,7 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
     say(f"[compare] flat seed {seed}: {its} iterations -> {out}")
     m = train_stage("flat", out, device=device, overrides={**quick, "eval_every": 0}, seed=seed, iterations=its,
-                    curve=curve)
+                    curve=curve, force=True)
     return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 
@@ -170,7 +171,7 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="A3C")
     say(f"[compare] a3c seed {seed}: {cfg.budget} steps -> {out}")
     # A3C's workers share CPU tensors (Hogwild): it runs on the CPU whatever --device the PPO methods use.
-    m = train_a3c_stage(out, device="cpu", overrides=overrides, seed=seed, curve=curve)
+    m = train_a3c_stage(out, device="cpu", overrides=overrides, seed=seed, curve=curve, force=True)
     return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 

@@ -107,14 +107,15 @@ def _check_policy_sizes(policy, file: str, stage: str, spec: SnakeSpec, config: 
         raise ConfigError(f"{where}: it returns {got} for a batch of 2; allowed: the files of one 'modsnake train' run")
 
 
-def load_policy_dir(path: str, device: str = "cpu") -> PolicyDir:
+def load_policy_dir(path: str, device: str = "cpu", flag: str = "--policy") -> PolicyDir:
     """Load a policy directory; a missing, corrupt or disagreeing piece raises ConfigError naming the file.
 
     Besides each file's shape (config.json and spec.json JSON objects, spec and task fields valid), the
     policy is run once on a zero observation of the size spec.json implies for its stage, so a policy.pt from
-    another run (or a spec.json edited to another n or k) is caught here, not as a tensor-size error later."""
+    another run (or a spec.json edited to another n or k) is caught here, not as a tensor-size error later.
+    ``flag`` is the command-line flag that named ``path`` (``--local`` for ``train global``)."""
     if not os.path.isdir(path):
-        raise ConfigError(f"--policy: {path} is not a directory, allowed: a directory written by 'modsnake train'")
+        raise ConfigError(f"{flag}: {path} is not a directory, allowed: a directory written by 'modsnake train'")
     config_file, spec_file = os.path.join(path, "config.json"), os.path.join(path, "spec.json")
     config = _read_object(config_file, "config.json")
     stage = config.get("stage", "local")

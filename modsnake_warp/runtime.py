@@ -8,9 +8,58 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
+import tempfile
 from collections.abc import Callable, Iterable
 
 from .validate import ConfigError
+
+#: Environment variable that turns the libraries' routine console notices back on (``modsnake --verbose`` sets
+#: it, so child processes, env workers and A3C workers inherit it).
+VERBOSE_ENV = "MODSNAKE_VERBOSE"
+#: What Warp's native code prints to stderr on every start of a machine without an NVIDIA driver.
+_NO_CUDA_NOTICE = "Could not find or load the NVIDIA CUDA driver"
+
+
+def verbose() -> bool:
+    """True when the user asked for the libraries' notices (``--verbose`` / ``MODSNAKE_VERBOSE=1``)."""
+    return os.environ.get(VERBOSE_ENV, "") not in ("", "0")
+
+
+def set_verbose(on: bool) -> None:
+    """Turn the notices on or off for this process and the processes it starts."""
+    os.environ[VERBOSE_ENV] = "1" if on else "0"
+
+
+def init_warp_quietly() -> None:
+    """``wp.init()`` without Warp's "Could not find or load the NVIDIA CUDA driver" notice (printed by its C++ code
+    on every CPU-only start, so only a file-descriptor redirect catches it); every other line it prints still
+    reaches stderr. With :func:`verbose` on, or once Warp is initialised, a plain ``wp.init()``."""
+    import warp as wp
+
+    if verbose() or getattr(getattr(wp, "_src", None), "context", None) is None:
+        wp.init()
+        return
+    from warp._src import context
+
+    if context.runtime is not None:
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    rest = "".join(line for line in text.splitlines(True) if _NO_CUDA_NOTICE not in line)
+    if rest:
+        sys.stderr.write(rest)
+        sys.stderr.flush()
 
 
 def quiet_runtime() -> None:
@@ -19,6 +68,7 @@ def quiet_runtime() -> None:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING  # Warp 1.19 prints every module load otherwise (it has no config.quiet)
+    init_warp_quietly()
     torch.set_num_threads(1)  # measured: 2 threads were 20-50x slower on 2 shared cores
 
 

@@ -69,7 +69,7 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
 
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
                 num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
-                quiet: bool = False, curve=None) -> dict:
+                quiet: bool = False, curve=None, force: bool = False) -> dict:
     """Train the PPO stage ``stage`` (e.g. "local": layer 1; "global": layer 2 over the frozen policy in
     ``local_dir``) into ``out``; returns the metrics also written to ``out/metrics.json``.
 
@@ -78,7 +78,15 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     reward trend go into the metrics as ``curve`` and ``reward_trend``.
 
     Under ``torchrun`` (WORLD_SIZE > 1) every rank steps its own worlds (its own goal seed; on CUDA its own GPU,
-    cuda:LOCAL_RANK) and PPO averages the gradients over ranks; only rank 0 evaluates, prints and writes."""
+    cuda:LOCAL_RANK) and PPO averages the gradients over ranks; only rank 0 evaluates, prints and writes.
+
+    Every check runs before ``out`` is created: a finished ``out`` (its policy.pt) is refused unless ``resume``
+    or ``force``; so is a run whose buffers would not fit in memory. The exported policy is the best validated
+    one whose weights this run holds (a resumed run drops a model_best.pt a killed session left behind), and
+    metrics.json names its iteration; Ctrl-C saves the checkpoint and exports that policy too."""
+    from modsnake_warp.budget import check_run_fits
+    from modsnake_warp.policy_io import policy_io_sizes
+
     from .ppo import PPOTrainer, dist_ranks
 
     entry = get_stage(stage)
@@ -91,6 +99,10 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         device = f"cuda:{local_rank}"  # one GPU per rank
 
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
+    n_set = preset["spec"].get("n", 1)
+    if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
+        raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "
+                          "fold; the number of folds is set on 'train global' / 'train flat')")
     spec = stage_spec(stage, preset)
     reach = ReachConfig.from_dict(preset["reach"])
     config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
@@ -98,7 +110,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     if entry.needs_local:
         if local_dir is None:
             raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
-        local = load_policy_dir(local_dir, device)
+        local = load_policy_dir(local_dir, device, flag="--local")
         if local.stage != "local":
             raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
         config["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
@@ -106,7 +118,10 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     run = RunDir(out)
     if resume:
         run.check_resumable()
-    run.create()
+    run.check_fresh(resume=resume, force=force)
+    obs_dim, act_dim = policy_io_sizes(stage, spec, config)
+    check_run_fits(device=device, worlds=preset["num_envs"], links=spec.dof, obs_dim=obs_dim, act_dim=act_dim,
+                   steps=preset["runner"]["num_steps_per_env"], eval_worlds=preset["eval_episodes"] if main else 0)
 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
@@ -115,10 +130,18 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
                         held_out=True) if main else None
     trainer = PPOTrainer(env, preset["runner"], log_dir=run.tensorboard if main else None, device=device)
+    trainer.session_start = t_start
+    if main:
+        run.create()  # only now: every configuration error above left nothing behind
+    best = [-1.0, None]  # success rate and iteration of the weights in model_best.pt (this run's own)
     if resume:
         trainer.load(run.checkpoint)
         progress.say(f"resumed {run.checkpoint} at iteration {trainer.state.iteration}, "
                      f"{fmt_steps(trainer.state.env_steps)} steps")
+        if main:
+            best[:] = run.adopt_best(trainer.state)
+    elif main:
+        run.drop_best()
     if local is not None and main:  # the global policy directory carries its frozen local policy
         assert local_dir is not None
         run.copy_local_policy(local_dir)
@@ -141,10 +164,10 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         res = run_episodes(eval_env, lambda obs: policy(obs))
         entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
                  "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]}
-        best = max((h["success_rate"] for h in tr.state.history), default=-1.0)
         tr.state.history.append(entry)
-        if preset["keep_best"] and res["success_rate"] > best:
+        if preset["keep_best"] and res["success_rate"] > best[0]:
             tr.save(run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best validated one
+            best[:] = [res["success_rate"], tr.state.iteration]
         return res["success_rate"]
 
     def on_iteration(tr, info):
@@ -169,8 +192,17 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     except KeyboardInterrupt:
         if main:
             trainer.save(run.checkpoint)
-        progress.say(f"interrupted at iteration {trainer.state.iteration}; checkpoint saved to {run.checkpoint} "
-                     "(--resume)")
+            st = trainer.state
+            selected = export_selected(trainer, run, best[1] if preset["keep_best"] else None)
+            run.write_metrics({"stage": stage, "interrupted": True, "selected_iteration": selected,
+                               "selected_validation": best[0] if selected == best[1] else None,
+                               "env_steps": st.env_steps, "iterations": st.iteration,
+                               "train_wall_s": round(st.wall_s, 2), "total_wall_s": round(trainer.total_wall_s(), 2),
+                               "history": st.history, "device": device, "seed": preset["seed"]})
+            what = (f"the best validated policy so far (iteration {selected})" if selected == best[1] else
+                    f"the current policy (iteration {selected}; none validated yet)")
+            progress.say(f"interrupted at iteration {st.iteration}; checkpoint saved to {run.checkpoint} "
+                         f"(--resume); {run.policy} and policy.onnx hold {what}")
         sys.exit(130)
     if hasattr(env, "close"):
         env.close()  # worker processes of a ProcessVecEnv
@@ -179,15 +211,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         return {"stage": stage, "rank": rank, "world_size": world, "env_steps": st.env_steps,
                 "iterations": st.iteration}
     trainer.save(run.checkpoint)
-    selected = st.iteration
-    if preset["keep_best"] and os.path.isfile(run.best_checkpoint) and st.history:
-        best = max(st.history, key=lambda h: h["success_rate"])
-        if best["iteration"] != st.iteration:
-            trainer.load(run.best_checkpoint)  # the exported policy is the best validated one; model.pt the last
-            trainer.state = st
-        selected = best["iteration"]
-    trainer.runner.export_policy_to_jit(run.path, os.path.basename(run.policy))
-    export_rsl_policy_onnx(trainer.runner, run.path)  # the same actor for runtimes without torch
+    selected = export_selected(trainer, run, best[1] if preset["keep_best"] else None)
     test_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
     final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
     s90, t90 = steps_to(st.history, 0.9)
@@ -199,8 +223,9 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         "eval_episodes": final["episodes"],
         "env_steps": st.env_steps,
         "iterations": st.iteration,
-        "train_wall_s": round(st.wall_s, 2),
-        "total_wall_s": round(time.time() - t_start, 2),
+        "train_wall_s": round(st.wall_s, 2),  # collection + updates, every session of the run
+        "total_wall_s": round(trainer.total_wall_s(), 2),  # the run's processes, every session (>= train_wall_s)
+        "session_wall_s": round(time.time() - t_start, 2),  # this process only
         "selected_iteration": selected,
         "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
@@ -220,6 +245,18 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     return metrics
 
 
+def export_selected(trainer, run: RunDir, best_iteration: int | None) -> int:
+    """Write policy.pt and policy.onnx of the best validated weights (model_best.pt, when they are not the current
+    ones) or of the current ones; returns the iteration the written weights were saved at, read from the file
+    that is exported, so the label cannot drift from the weights. model.pt stays the last checkpoint."""
+    selected = trainer.state.iteration
+    if best_iteration is not None and best_iteration != selected and os.path.isfile(run.best_checkpoint):
+        selected = trainer.load_weights(run.best_checkpoint)
+    trainer.runner.export_policy_to_jit(run.path, os.path.basename(run.policy))
+    export_rsl_policy_onnx(trainer.runner, run.path)  # the same actor for runtimes without torch
+    return selected
+
+
 def train_local(out: str, **kwargs) -> dict:
     """Train layer 1 (one grounded fold) into ``out`` (see :func:`train_stage`)."""
     return train_stage("local", out, **kwargs)
@@ -231,7 +268,7 @@ def train_global(out: str, local_dir: str, **kwargs) -> dict:
 
 
 def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
-                    quiet: bool = False, curve=None) -> dict:
+                    quiet: bool = False, curve=None, force: bool = False) -> dict:
     """Train the A3C baseline (asynchronous workers on CPU) into ``out``: TorchScript actor, spec, config,
     metrics with the held-out success of the deterministic actor.
 
@@ -257,6 +294,7 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
     reach = ReachConfig.from_dict(preset["reach"])
     progress = Progress("a3c", quiet=quiet)
     run = RunDir(out)
+    run.check_fresh(resume=False, force=force)  # A3C has no --resume
     run.create()
 
     obs_dim, act_dim = global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # FlatEnv's sizes, without building one

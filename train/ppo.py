@@ -26,8 +26,9 @@ class TrainState:
 
     iteration: int = 0  # PPO iterations done
     env_steps: int = 0  # environment control steps collected (all worlds)
-    wall_s: float = 0.0  # training wall time [s]
+    wall_s: float = 0.0  # training wall time (collection + update), over every session of the run [s]
     history: list = field(default_factory=list)  # held-out evaluations: dicts with env_steps, wall_s, success_rate
+    total_wall_s: float = 0.0  # wall time of the run's processes up to the last save, all sessions [s]
 
 
 def dist_ranks() -> tuple[int, int, int]:
@@ -86,9 +87,18 @@ class PPOTrainer:
                                     * self.runner.gpu_world_size)
 
     # ------------------------------------------------------------------ checkpoints
+    #: When this session started (the driver sets it to its own start, env building included) [s since epoch].
+    session_start: float = 0.0
+    _total_before: float = 0.0  # total_wall_s of the sessions before this one (from the resumed checkpoint) [s]
+
+    def total_wall_s(self) -> float:
+        """Wall time of the whole run so far: earlier sessions plus this one [s]."""
+        return self._total_before + (time.time() - (self.session_start or time.time()))
+
     def save(self, path: str) -> None:
         """Write an rsl-rl checkpoint (models, optimizer, normalizers) with this run's :class:`TrainState`."""
         self.runner.current_learning_iteration = self.state.iteration
+        self.state.total_wall_s = round(self.total_wall_s(), 2)
         tmp = f"{path}.tmp"
         self.runner.save(tmp, infos={"train_state": vars(self.state)})
         os.replace(tmp, path)
@@ -105,6 +115,17 @@ class PPOTrainer:
         if saved is None:
             raise ConfigError(f"checkpoint: {path} has no train_state, allowed: a model.pt written by 'modsnake train'")
         self.state = TrainState(**saved)
+        # A checkpoint from before total_wall_s existed has only the training time: the run took at least that.
+        self._total_before = max(self.state.total_wall_s, self.state.wall_s)
+
+    def load_weights(self, path: str) -> int:
+        """Load a checkpoint's models (as :meth:`load`) but keep this run's :class:`TrainState`; returns the
+        iteration the checkpoint was saved at (what an exported policy of it must be labelled with)."""
+        state, total = self.state, self._total_before
+        self.load(path)
+        saved_at = self.state.iteration
+        self.state, self._total_before = state, total
+        return saved_at
 
     def policy(self):
         """The current deterministic actor (an rsl-rl MLPModel taking the observation TensorDict)."""
@@ -120,7 +141,12 @@ class PPOTrainer:
         alg.train_mode()
         if runner.is_distributed:
             alg.broadcast_parameters()  # every rank starts from rank 0's weights (and after a resume, too)
-        runner.logger.init_logging_writer()
+        # rsl-rl stores the git diff beside TensorBoard (kept: it records the code of the run) and prints a line
+        # saying so; only --verbose shows it.
+        from modsnake_warp.runtime import verbose
+
+        with contextlib.nullcontext() if verbose() else contextlib.redirect_stdout(io.StringIO()):
+            runner.logger.init_logging_writer()
         check = runner.cfg.get("check_for_nan", True)
         for _ in range(iterations):
             t0 = time.time()

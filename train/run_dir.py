@@ -35,6 +35,33 @@ class RunDir:
             raise ConfigError(f"--resume: no checkpoint at {self.checkpoint}, allowed: a directory of an earlier "
                               "'modsnake train'")
 
+    def check_fresh(self, *, resume: bool, force: bool) -> None:
+        """ConfigError naming --out if a finished (or interrupted) run's policy.pt is here and neither --resume
+        nor --force says what to do with it: a new run would silently replace its policy."""
+        if not resume and not force and os.path.isfile(self.policy):
+            raise ConfigError(f"--out: {self.path} holds a trained policy ({os.path.basename(self.policy)}), "
+                              "allowed: a new directory, --resume to continue that run, or --force to replace it")
+
+    def adopt_best(self, state) -> tuple[float, int | None]:
+        """After a resume: (success rate, iteration) of the weights in ``model_best.pt`` if they belong to the
+        resumed run's history (``state``, a TrainState) and are its best validation; else the file is from a
+        later, killed session (or missing) and is removed: (-1.0, None). The exported policy is then never one
+        whose metrics name another iteration."""
+        if not os.path.isfile(self.best_checkpoint):
+            return -1.0, None
+        saved_at = checkpoint_iteration(self.best_checkpoint)
+        rates = {h["iteration"]: h["success_rate"] for h in state.history}
+        if saved_at is not None and saved_at <= state.iteration and saved_at in rates \
+                and rates[saved_at] >= max(rates.values()):
+            return rates[saved_at], saved_at
+        os.remove(self.best_checkpoint)
+        return -1.0, None
+
+    def drop_best(self) -> None:
+        """A fresh run (--force into an old directory) starts without the old run's best checkpoint."""
+        if os.path.isfile(self.best_checkpoint):
+            os.remove(self.best_checkpoint)
+
     def create(self) -> None:
         """Make the directory (and its parents); ConfigError naming --out if that is not possible."""
         try:
@@ -58,6 +85,17 @@ class RunDir:
     def write_metrics(self, metrics: dict) -> None:
         """``metrics.json``: final held-out success and the run's accounting."""
         write_json(os.path.join(self.path, "metrics.json"), metrics)
+
+
+def checkpoint_iteration(path: str) -> int | None:
+    """The iteration a checkpoint written by PPOTrainer.save was saved at (its TrainState), None if unreadable."""
+    import torch
+
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+        return int(ck["infos"]["train_state"]["iteration"])
+    except Exception:  # a truncated or foreign file: treated as stale by the caller
+        return None
 
 
 def recorded_env_steps(policy_dir: str):
