@@ -64,7 +64,10 @@ def decode_theta(
     row = env * n + fold
     t0 = row * P
     for p in range(P):
-        theta[t0 + p] = wp.clamp(raw_theta[t0 + p], -1.0, 1.0)
+        r = raw_theta[t0 + p]
+        if wp.isnan(r):  # before the clamp, which would turn NaN into -1 (a full offset): NaN holds the anchor
+            r = 0.0
+        theta[t0 + p] = wp.clamp(r, -1.0, 1.0)
     anchor = wp.vec3(0.0)
     if anchor_goal != 0:
         anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])

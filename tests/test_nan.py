@@ -125,3 +125,17 @@ def test_featherstone_refuses_substeps_that_go_nan():
     with pytest.raises(SpecError, match=r"SnakeSpec.substeps: 8 .*allowed: substeps >= 10"):
         SnakeSpec(substeps=8).check_explicit_stability("featherstone", 8)
     SnakeSpec().check_explicit_stability("featherstone", 10)
+
+
+def test_nan_theta_is_zero_not_minus_one(tiny_local_dir):
+    from modsnake_warp.envs import ReuseEnv
+    from modsnake_warp.policy_io import load_policy_dir
+
+    env = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir), num_envs=3, seed=0)
+    a = torch.full((3, env.num_actions), 0.5)
+    a[1, :4] = float("nan")
+    obs, rew, _, _ = env.step(a)
+    want = a.clone()
+    want[1, :4] = 0.0  # NaN -> 0 (the anchor itself), not the clamp's -1
+    assert torch.equal(env.theta, want)
+    assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
