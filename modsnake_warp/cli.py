@@ -95,28 +95,35 @@ def cmd_pipeline(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .compare import CompareConfig, compare, report, run_one
-
-    device = setup_runtime(args.device)
-    kw = {"budget": args.budget, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
-          "seeds": args.seeds, "methods": args.methods, "local_iterations": args.local_iterations,
-          "quick": args.quick}
-    cfg = CompareConfig(**{k: v for k, v in kw.items() if v is not None})
-    if args.only:  # one run of a parallel comparison (a child process)
-        method, _, seed = args.only.partition(":")
-        run_one(args.out, cfg, method, int(seed), device, lambda *a: print(*a, flush=True))
-        return 0
+    from .compare import compare, config_from_flags, discover, only_arg, parse_only, report, run_one, scaling_report
 
     def say(*a):
         print(*a, flush=True)
 
-    if args.report_only:
-        report(args.out, cfg, say)
+    if args.scaling:  # a report over several finished comparisons: no training, no runtime
+        scaling_report(args.scaling, args.out, say)
+        return 0
+    if args.report_only:  # the directory says what it holds; --methods / --seeds pick a subset
+        for flag, value in (("--budget", args.budget), ("--eval-every", args.eval_every),
+                            ("--eval-episodes", args.eval_episodes), ("--folds", args.folds),
+                            ("--local-iterations", args.local_iterations), ("--local", args.local)):
+            if value is not None:
+                raise ConfigError(f"{flag}: not with --report-only, allowed: --methods / --seeds to pick runs "
+                                  "(the runs in --out say their own settings)")
+        report(args.out, discover(args.out, args.methods, args.seeds), say)
+        return 0
+    device = setup_runtime(args.device)
+    cfg = config_from_flags(args.quick, budget=args.budget, eval_every=args.eval_every,
+                            eval_episodes=args.eval_episodes, seeds=args.seeds, methods=args.methods,
+                            local_iterations=args.local_iterations, folds=args.folds, local_dir=args.local)
+    if args.only:  # one run of a parallel comparison (a child process)
+        method, seed = parse_only(args.only)
+        run_one(args.out, cfg, method, seed, device, say)
         return 0
 
     def argv_of(method, seed):
         child = [sys.executable, "-m", "modsnake_warp.cli", *args.argv]
-        return [*child, "--only", f"{method}:{seed}", "--jobs", "1"]
+        return [*child, "--only", only_arg(method, seed), "--jobs", "1"]
 
     compare(args.out, cfg, device, args.jobs, argv_of, say)
     return 0
@@ -207,14 +214,24 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--eval-episodes", type=positive_int("--eval-episodes"), default=None,
                     help="held-out goals per evaluation (default 500)")
     cp.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")
-    cp.add_argument("--methods", nargs="+", default=None, help="any of reuse flat a3c (default all three)")
+    cp.add_argument("--methods", nargs="+", default=None,
+                    help="any of reuse, reuse:N (N layer-1 iterations), reuse_pretrained (layer 2 over --local), "
+                         "flat, a3c (default reuse flat a3c, plus reuse_pretrained with --local)")
+    cp.add_argument("--folds", type=positive_int("--folds"), default=None,
+                    help="folds n of the snake, for every method (default 2; DOF = n x 6)")
+    cp.add_argument("--local", default=None, metavar="DIR",
+                    help="a trained layer-1 policy for the reuse_pretrained method (its steps are not counted)")
     cp.add_argument("--local-iterations", type=positive_int("--local-iterations"), default=None,
                     help="layer-1 PPO iterations of the reuse method (default: the local preset's)")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")
-    cp.add_argument("--quick", action="store_true", help="tiny worlds and networks: a smoke test")
-    cp.add_argument("--report-only", action="store_true", help="only rebuild the CSV, table and figures")
+    cp.add_argument("--quick", action="store_true",
+                    help="a smoke test of a minute or two: tiny worlds and networks, budget 3000, one seed")
+    cp.add_argument("--report-only", action="store_true",
+                    help="only rebuild the CSV, table and figures from the runs in --out")
+    cp.add_argument("--scaling", nargs="+", default=None, metavar="DIR",
+                    help="steps to 80/90 %% against DOF from several compare directories (one per --folds) into --out")
     cp.add_argument("--only", default=None, help=argparse.SUPPRESS)  # METHOD:SEED, one child run
     cp.set_defaults(func=cmd_compare)
 

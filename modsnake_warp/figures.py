@@ -1,12 +1,14 @@
-"""The comparison's two figures: success rate against env steps (the paper's Figure 4) and the task-reward
-trend (its Figure 3), each a mean line with a min-max band over seeds."""
+"""The comparison's figures: success rate against env steps (the paper's Figure 4) and the task-reward trend
+(its Figure 3), each a mean line with a min-max band over seeds; and, over several comparisons, env steps to
+the success targets against the snake's DOF."""
 
 from __future__ import annotations
 
 import numpy as np
 
-COLORS = {"reuse": "tab:blue", "flat": "tab:orange", "a3c": "tab:green"}
-LABELS = {"reuse": "policy reuse", "flat": "flat PPO (DPPO)", "a3c": "A3C"}
+COLORS = {"reuse": "tab:blue", "reuse_pretrained": "tab:purple", "flat": "tab:orange", "a3c": "tab:green"}
+LABELS = {"reuse": "policy reuse (layer 1 counted)", "reuse_pretrained": "policy reuse, trained fold policy (layer 2 only)",
+          "flat": "flat PPO (DPPO)", "a3c": "A3C"}
 #: Bins of the reward trend: per-iteration rewards swing with the phase of the (synchronised) episodes.
 REWARD_BINS = 50
 
@@ -28,21 +30,27 @@ def _binned(x, y, edges):
     return (0.5 * (edges[keep] + edges[keep + 1]), np.array([y[idx == i].mean() for i in keep]))
 
 
-def _figure():
+def _pyplot():
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use("Agg")  # headless: figures are files
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figure():
+    plt = _pyplot()
     return plt, *plt.subplots(figsize=(7.5, 4.5), dpi=120)
 
 
-def _finish(plt, fig, ax, path, title, ylabel):
-    ax.set_xlabel("environment control steps (all worlds)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+def _finish(plt, fig, ax, path, title, ylabel, xlabel="environment control steps (all worlds)"):
+    for a in np.atleast_1d(ax):
+        a.set_xlabel(xlabel)
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    np.atleast_1d(ax)[0].set_ylabel(ylabel)
+    (fig.suptitle if np.ndim(ax) else ax.set_title)(title, fontsize=10)
     fig.tight_layout()
     tmp = f"{path}.tmp.png"
     fig.savefig(tmp)
@@ -52,6 +60,11 @@ def _finish(plt, fig, ax, path, title, ylabel):
     os.replace(tmp, path)
 
 
+def base_of(m: str) -> str:
+    """"reuse:100" -> "reuse"."""
+    return m.partition(":")[0]
+
+
 def _style(m: str):
     """(color, label, linestyle) of a method name ("reuse:N" = reuse with N layer-1 iterations)."""
     base, _, arg = m.partition(":")
@@ -59,15 +72,16 @@ def _style(m: str):
     return COLORS.get(base), label, (0, (5, 1, 1, 1)) if arg else "-"
 
 
-def plot_success(path: str, runs: dict, cfg, target: float) -> None:
-    """Held-out success vs env steps per method; the reuse method's layer-1 part (theta = 0 probe) dashed."""
+def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | None = None) -> None:
+    """Held-out success vs env steps per method (up to the budget); the reuse method's layer-1 part (theta = 0
+    probe) dotted; the title states the curves' step resolution (largest gap between evaluations)."""
     plt, fig, ax = _figure()
     for m in cfg.methods:
         pts = [runs[(m, s)]["points"] for s in cfg.seeds]
         xs, mean, lo, hi = _band([([p["env_steps"] for p in q], [p["success_rate"] for p in q]) for q in pts])
         color, label, ls = _style(m)
-        if m.startswith("reuse"):
-            split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
+        split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
+        if split > 0:
             one = xs <= split
             ax.plot(xs[one], 100 * mean[one], ":", color=color, alpha=0.8, lw=1.2,
                     label=f"{label}: during layer 1 (stack at theta = 0)")
@@ -78,7 +92,10 @@ def plot_success(path: str, runs: dict, cfg, target: float) -> None:
         ax.fill_between(xs, 100 * lo, 100 * hi, color=color, alpha=0.15)
     ax.axhline(100 * target, color="k", lw=0.8, ls=":", label=f"{100 * target:.0f} % target")
     ax.set_ylim(-2, 102)
-    _finish(plt, fig, ax, path, f"{cfg.eval_episodes} held-out goals, {len(cfg.seeds)} seeds (band: min-max)",
+    ax.set_xlim(0, cfg.budget)
+    res = "" if resolution is None else f", step resolution {resolution / 1e6:.3g}M"
+    _finish(plt, fig, ax, path, f"{getattr(cfg, 'folds', 2)} folds: {cfg.eval_episodes} held-out goals, "
+            f"{len(cfg.seeds)} seeds (band: min-max)\nevaluated every {cfg.eval_every / 1e6:.3g}M steps{res}",
             "success rate [%]")
 
 
@@ -94,8 +111,41 @@ def plot_rewards(path: str, runs: dict, cfg) -> None:
         series = [_binned(np.asarray(x, float), np.asarray(y, float), edges) for x, y in series]
         xs, mean, lo, hi = _band(series)
         color, label, ls = _style(m)
-        ax.plot(xs, mean, color=color, ls=ls, label=label + (" (layer 2)" if m.startswith("reuse") else ""))
+        ax.plot(xs, mean, color=color, ls=ls, label=label + (" (layer 2)" if base_of(m) == "reuse" else ""))
         ax.fill_between(xs, lo, hi, color=color, alpha=0.15)
     _finish(plt, fig, ax, path, f"training task reward (distance + proximity + progress), mean per "
             f"{cfg.budget / REWARD_BINS / 1e6:.1f}M-step bin",
             "mean reward per control step")
+
+
+def plot_scaling(path: str, rows: list[dict], targets) -> None:
+    """Env steps to each success target (one panel per target) against DOF, one line per method: the IQM over
+    seeds with its 95 % bootstrap interval; hollow triangles are lower bounds (some seeds never reached the
+    target and count at the budget), a grey bar marks each comparison's budget."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(targets), figsize=(5.0 * len(targets), 4.2), dpi=120, sharey=True)
+    key = {targets[0]: "to_low_target", targets[-1]: "to_target"}
+    for ax, rate in zip(np.atleast_1d(axes), targets):
+        for m in dict.fromkeys(r["method"] for r in rows):
+            mine = sorted((r for r in rows if r["method"] == m), key=lambda r: r["dof"])
+            color, label, ls = _style(m)
+            dof = np.array([r["dof"] for r in mine], float)
+            est = [r[key[rate]] for r in mine]
+            y = np.array([e["iqm"] for e in est], float)
+            lo = np.array([e["ci95"][0] for e in est], float)
+            hi = np.array([e["ci95"][1] for e in est], float)
+            censored = np.array([e["censored"] > 0 for e in est])
+            ax.plot(dof, y, color=color, ls=ls, lw=1.2, label=label)
+            ax.errorbar(dof[~censored], y[~censored], yerr=[y[~censored] - lo[~censored], hi[~censored] - y[~censored]],
+                        fmt="o", color=color, capsize=3, ms=5)
+            if censored.any():
+                ax.plot(dof[censored], y[censored], "^", mfc="none", color=color, ms=9)
+        for r in rows:  # the budget of every comparison: where a method that never got there is drawn
+            ax.plot([r["dof"] - 0.8, r["dof"] + 0.8], [r["budget"]] * 2, color="0.5", lw=2)
+        ax.set_yscale("log")
+        ax.set_xticks(sorted({r["dof"] for r in rows}))
+        ax.set_title(f"to {100 * rate:.0f} % held-out success", fontsize=9)
+    np.atleast_1d(axes)[0].plot([], [], "^", mfc="none", color="k", label="lower bound (seeds at budget)")
+    np.atleast_1d(axes)[0].plot([], [], color="0.5", lw=2, label="budget")
+    _finish(plt, fig, axes, path, "env steps to the target against the snake's DOF (IQM over seeds, 95 % "
+            "bootstrap interval)", "environment control steps", xlabel="degrees of freedom (n folds x k joints)")

@@ -1,15 +1,20 @@
-"""`modsnake compare`: curve bookkeeping, the steps-to-90 % report, and a whole comparison from a tiny budget."""
+"""`modsnake compare`: curve bookkeeping, the budget, the reuse seam, the steps-to-target report with seed
+statistics, the DOF report, and a whole (parallel, 3-fold) comparison from the --quick budget."""
 
 import csv
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
 import torch
 
 from modsnake_warp.cli import main
-from modsnake_warp.compare import CURVE_COLUMNS, REWARD_COLUMNS, CompareConfig, _ratio, first_crossing
+from modsnake_warp import compare as cmp
+from modsnake_warp.compare import (CURVE_COLUMNS, REWARD_COLUMNS, CompareConfig, config_from_flags, discover,
+                                   first_crossing, iterations_within, only_arg, parse_only, report, run_one,
+                                   scaling_report)
 from modsnake_warp.curves import Curve
 from modsnake_warp.train.a3c import RunningNorm
 
@@ -46,14 +51,30 @@ def test_running_norm_matches_numpy_over_all_batches():
     np.testing.assert_allclose(norm(x).numpy(), want, rtol=1e-4, atol=1e-4)
 
 
-def test_steps_to_target_and_ratio():
-    pts = [{"env_steps": s, "success_rate": r} for s, r in ((0, 0.0), (10, 0.85), (20, 0.91), (30, 0.8))]
-    assert first_crossing(pts) == 20 and first_crossing(pts, 0.95) is None
-    summary = {"methods": {"reuse": {"mean_steps_to_target": 20}, "flat": {"mean_steps_to_target": 100}}}
-    assert _ratio(summary, 1000) == {"value": 5.0, "kind": "measured"}
-    summary["methods"]["flat"]["mean_steps_to_target"] = None
-    r = _ratio(summary, 1000)
-    assert r is not None and r["value"] == 50.0 and r["kind"].startswith("lower bound")
+def test_only_round_trips_a_method_with_a_colon():
+    # The parallel runner hands each child "--only METHOD:SEED"; reuse:100 holds a colon of its own.
+    assert parse_only(only_arg("reuse:100", 0)) == ("reuse:100", 0)
+    assert parse_only(only_arg("flat", 12)) == ("flat", 12)
+    from modsnake_warp.validate import ConfigError
+
+    for bad in ("reuse", "ppo:1", "reuse:x:1", ":3", "flat:"):
+        with pytest.raises(ConfigError, match="--only"):
+            parse_only(bad)
+
+
+def test_no_point_past_the_budget_is_counted():
+    # The defect that was measured: layer 2 rounded up to whole iterations, the "10M" point sat at 10,014,720.
+    pts = [{"env_steps": s, "success_rate": r} for s, r in ((0, 0.0), (9_994_240, 0.85), (10_014_720, 0.91))]
+    assert first_crossing(pts) == 10_014_720  # without a budget
+    assert first_crossing(pts, 0.9, budget=10_000_000) is None
+    assert first_crossing(pts, 0.8, budget=10_000_000) == 9_994_240
+    its = iterations_within(10_000_000 - 7_372_800, 20_480, "layer-2")
+    assert its == 128 and 7_372_800 + its * 20_480 <= 10_000_000 < 7_372_800 + (its + 1) * 20_480
+    assert cmp.step_resolution(pts) == 9_994_240
+    from modsnake_warp.validate import ConfigError
+
+    with pytest.raises(ConfigError, match="--budget: 100 steps leave no room for one flat PPO iteration"):
+        iterations_within(100, 384, "flat PPO")
 
 
 def test_compare_config_rejects_bad_input():
@@ -61,7 +82,7 @@ def test_compare_config_rejects_bad_input():
 
     with pytest.raises(ConfigError, match=r"--methods: got \['reuse', 'ppo'\]"):
         CompareConfig(methods=("reuse", "ppo"))
-    for bad in (("reuse:0",), ("flat:3",), ("reuse", "reuse")):
+    for bad in (("reuse:0",), ("flat:3",), ("reuse", "reuse"), ("reuse_pretrained:3",)):
         with pytest.raises(ConfigError, match="--methods"):
             CompareConfig(methods=bad)
     assert CompareConfig(methods=("reuse:100", "flat")).methods == ("reuse:100", "flat")
@@ -69,6 +90,22 @@ def test_compare_config_rejects_bad_input():
         CompareConfig(seeds=(1, 1))
     with pytest.raises(ConfigError, match="--budget"):
         CompareConfig(budget=0)
+    with pytest.raises(ConfigError, match="--folds: got 0"):
+        CompareConfig(folds=0)
+    with pytest.raises(ConfigError, match="--local: missing"):
+        CompareConfig(methods=("reuse_pretrained",))
+    with pytest.raises(ConfigError, match="--local: got 'x' but --methods"):
+        CompareConfig(methods=("flat",), local_dir="x")
+
+
+def test_quick_is_a_small_comparison_and_local_adds_the_pretrained_method():
+    q = config_from_flags(True)
+    assert (q.budget, q.eval_every, q.seeds, q.quick) == (3000, 1000, (0,), True)
+    assert config_from_flags(True, budget=5000, seeds=(1, 2)).budget == 5000
+    full = config_from_flags(False)
+    assert (full.budget, full.seeds, full.methods, full.folds) == (10_000_000, (0, 1, 2), ("reuse", "flat", "a3c"), 2)
+    assert config_from_flags(False, local_dir="d").methods == ("reuse", "flat", "a3c", "reuse_pretrained")
+    assert config_from_flags(False, local_dir="d", methods=("reuse_pretrained",)).methods == ("reuse_pretrained",)
 
 
 def _read(path):
@@ -76,34 +113,172 @@ def _read(path):
         return list(csv.DictReader(f))
 
 
-def test_compare_from_a_tiny_budget_writes_csv_table_and_figures(tmp_path, capsys):
+U = 10_000  # the hand-made runs below count env steps in units of U
+
+
+def _write_run(out, method, seed, points, budget=1000, folds=2, final=0.9, **extra):
+    points = [(U * s, r) for s, r in points]
+    budget *= U
+    d = cmp.run_dir(out, method, seed)
+    os.makedirs(d, exist_ok=True)
+    run = {"method": method, "seed": seed, "budget": budget, "eval_every": 100 * U, "eval_episodes": 8, "quick": False,
+           "folds": folds, "local_iterations": None, "final_success_rate": final, "env_steps": points[-1][0],
+           "points": [{"env_steps": s, "success_rate": r, "mean_final_distance_m": 0.1, "train_wall_s": 0.0,
+                       "phase": "x"} for s, r in points],
+           "rewards": [{"env_steps": s, "task_reward": -1.0} for s, _ in points], **extra}
+    with open(os.path.join(d, "curve.json"), "w") as f:
+        json.dump(run, f)
+
+
+def _two_comparisons(tmp_path):
+    """Hand-made runs of two snake sizes (no training): reuse and flat, three seeds each."""
+    d2, d4 = str(tmp_path / "n2"), str(tmp_path / "n4")
+    for s, (r90, f90) in enumerate(((200, 400), (300, 500), (400, 900))):
+        _write_run(d2, "reuse", s, [(0, 0.5), (100, 0.85), (r90, 0.95), (1000, 0.95)])
+        _write_run(d2, "flat", s, [(0, 0.0), (f90, 0.92), (1000, 0.97)], final=0.97)
+    for s in range(3):
+        _write_run(d4, "reuse", s, [(0, 0.6), (100 * (s + 1), 0.91), (1000, 0.93)], folds=4)
+        # flat at 4 folds: seed 2 never reaches 90 %, and reaches it only past the budget (a point at 1010).
+        pts = [(0, 0.0), (600, 0.85), (1000, 0.89), (1010, 0.95)] if s == 2 else [(0, 0.0), (800, 0.9), (1000, 0.9)]
+        _write_run(d4, "flat", s, pts, folds=4, final=0.8)
+    return d2, d4
+
+
+def test_report_gives_per_seed_values_iqm_bootstrap_interval_and_resolution(tmp_path, capsys):
+    d2, d4 = _two_comparisons(tmp_path)
+    s2 = report(d2, discover(d2), print)
+    r = s2["methods"]["reuse"]["steps_to_target"]
+    assert r["per_seed"] == {0: 200 * U, 1: 300 * U, 2: 400 * U}
+    assert r["iqm"] == pytest.approx(300 * U) and r["ci95"] == [200 * U, 400 * U] and r["kind"] == "measured"
+    assert s2["methods"]["flat"]["steps_to_target"]["iqm"] == pytest.approx(600 * U)
+    assert s2["ratio_flat_over_reuse"]["reuse"] == {"value": pytest.approx(2.0), "kind": "measured"}
+    assert s2["step_resolution"] == 900 * U and (s2["folds"], s2["dof"]) == (2, 12)  # flat seed 2: 0 -> 900
+    table = capsys.readouterr().out
+    assert "| reuse | 3/3 | 1.00M [1.00, 1.00] | 3/3 | 3.00M [2.00, 4.00] | 2.00M / 3.00M / 4.00M |" in table
+    assert "known to within 9.000M steps (the curves' step resolution)" in table
+    s4 = report(d4, discover(d4), print)
+    f = s4["methods"]["flat"]
+    assert f["steps_to_target"]["per_seed"] == {0: 800 * U, 1: 800 * U, 2: None}
+    assert f["seeds_reaching_target"] == 2 and f["steps_to_target"]["censored"] == 1
+    assert f["steps_to_target"]["iqm"] == pytest.approx((800 + 800 + 1000) * U / 3)  # seed 2 counted at the budget
+    assert s4["ratio_flat_over_reuse"]["reuse"]["kind"].startswith("lower bound")
+    assert f["best_success_rate"]["per_seed"][2] == 0.89  # its 95 % point lies past the budget
+    rows = _read(os.path.join(d4, "curves.csv"))
+    assert max(int(x["env_steps"]) for x in rows) == 1000 * U  # the point at 1010 is past the budget: dropped
+    table = capsys.readouterr().out
+    assert "| flat | 3/3 | 7.33M [6.00, 8.00] | 2/3 | ≥ 8.67M [8.00, 10.00] | 8.00M / 8.00M / never |" in table
+
+    res = scaling_report([d2, d4], str(tmp_path / "scaling"), print)
+    got = {(x["method"], x["dof"]): x for x in res["rows"]}
+    assert set(got) == {("reuse", 12), ("reuse", 24), ("flat", 12), ("flat", 24)}
+    assert got[("reuse", 24)]["to_target"]["iqm"] == pytest.approx(200 * U)
+    assert got[("flat", 24)]["to_target"]["censored"] == 1 and got[("flat", 24)]["budget"] == 1000 * U
+    assert got[("reuse", 24)]["ratio_flat_over_this"]["value"] == pytest.approx(2600 / 3 / 200)
+    with open(tmp_path / "scaling" / "scaling.png", "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+    md = open(tmp_path / "scaling" / "scaling.md").read()
+    assert "| reuse | 24 | 3 | 10.00M | 2.00M [1.00, 3.00] | 2.00M [1.00, 3.00] | 1.00M / 2.00M / 3.00M | 9.000M | ≥ 4.33 |" in md
+
+
+def test_report_only_refuses_mixed_or_incomplete_directories(tmp_path):
+    from modsnake_warp.validate import ConfigError
+
+    out = str(tmp_path / "mixed")
+    _write_run(out, "reuse", 0, [(0, 0.5), (1000, 0.9)])
+    _write_run(out, "flat", 0, [(0, 0.5), (2000, 0.9)], budget=2000)
+    with pytest.raises(ConfigError, match=r"differ in budget \(10000000, 20000000\)"):
+        discover(out)
+    assert discover(out, methods=["flat"]).budget == 2000 * U
+    holes = str(tmp_path / "holes")
+    for m, s in (("reuse", 0), ("flat", 0), ("flat", 1)):
+        _write_run(holes, m, s, [(0, 0.5), (1000, 0.9)])
+    with pytest.raises(ConfigError, match="lacks reuse seed 1, allowed: finish those runs"):
+        discover(holes)
+    assert discover(holes, seeds=[0]).methods == ("reuse", "flat")
+    with pytest.raises(ConfigError, match="holds no runs"):
+        discover(str(tmp_path / "empty"))
+    assert main(["compare", "--report-only", "--out", out, "--budget", "5"]) == 2
+
+
+def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkeypatch):
+    """Layer 1's best validated iteration (the exported policy layer 2 reuses) is made iteration 1 of 3: the
+    curve's point at the end of layer 1 must be the zero-theta stack with that policy, not with the last one."""
+    from modsnake_warp.train import driver as training
+    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
+    from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
+    from modsnake_warp.policy_io import load_policy_dir
+
+    monkeypatch.setattr(cmp, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
+    calls = []
+
+    def rigged(env, act):  # the first validation of layer 1 (iteration 1) scores 100 %: it becomes the best
+        res = run_episodes(env, act)
+        calls.append(1)
+        return {**res, "success_rate": 1.0} if len(calls) == 1 else res
+
+    monkeypatch.setattr(training, "run_episodes", rigged)
     out = str(tmp_path / "cmp")
-    argv = ["compare", "--quick", "--budget", "3000", "--eval-every", "1000", "--eval-episodes", "8",
-            "--seeds", "0", "1", "--out", out]
-    assert main(argv) == 0
+    cfg = config_from_flags(True, local_iterations=3, methods=("reuse",))
+    res = run_one(out, cfg, "reuse", 0, "cpu", print)
+    assert (res["local_selected_iteration"], res["local_iterations_trained"]) == (1, 3)
+    seam_steps = 3 * 16 * 24
+    local_dir = os.path.join(cmp.run_dir(out, "reuse", 0), "local")
+    _, preset, _ = cmp._global_preset(cfg, 0)
+    env = ReuseEnv(cmp.snake_of(cfg), load_policy_dir(local_dir), ReachConfig.from_dict(preset["reach"]).held_out(),
+                   ReuseConfig.from_dict(preset["reuse"]), cfg.eval_episodes, "cpu", seed=HELD_OUT_SEED)
+    want = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
+    at_seam = [p for p in res["points"] if p["env_steps"] == seam_steps]
+    layer1 = [p for p in at_seam if p["phase"].startswith("layer 1")]
+    assert len(layer1) == 1 and layer1[0]["local_policy_iteration"] == 1
+    assert layer1[0]["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
+    # Layer 2 starts from theta = 0 over the same policy on the same goals: its first point agrees.
+    layer2 = [p for p in at_seam if p["phase"] == "layer 2"]
+    assert layer2 and layer2[0]["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
+    assert max(p["env_steps"] for p in res["points"]) <= cfg.budget
+
+    # reuse_pretrained: layer 2 alone over that local policy, counted from step 0.
+    pre = str(tmp_path / "local_copy")
+    shutil.copytree(local_dir, pre)
+    cfg2 = config_from_flags(True, methods=("reuse_pretrained",), local_dir=pre)
+    r2 = run_one(str(tmp_path / "cmp2"), cfg2, "reuse_pretrained", 0, "cpu", print)
+    assert r2["points"][0]["env_steps"] == 0 and r2["layer1_env_steps"] == 0
+    assert r2["points"][0]["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
+    assert r2["local_env_steps"] == seam_steps and r2["env_steps"] <= cfg2.budget
+    assert r2["env_steps"] == (cfg2.budget // (16 * 16 * 5)) * 16 * 16 * 5  # the whole budget is layer 2's
+
+
+def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
+    """--quick --jobs 2 with reuse:2 (a method holding a colon) on a 3-fold snake, then --report-only with no
+    flags, then a rerun that reads the finished runs."""
+    out = str(tmp_path / "cmp")
+    argv = ["compare", "--quick", "--methods", "reuse:2", "flat", "a3c", "--folds", "3", "--jobs", "2", "--out", out]
+    assert main(argv) == 0, open(os.path.join(out, "logs", "reuse:2_seed0.log")).read()[-3000:]
     printed = capsys.readouterr().out
-    assert "| method | env steps to 80 % (mean) | seeds at 90 %" in printed and "[compare] reuse seed 1: layer 2" in printed
+    assert "FAILED" not in printed and "| reuse:2 | " in printed
+    assert "layer 2" in open(os.path.join(out, "logs", "reuse:2_seed0.log")).read()
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert (summary["budget"], summary["seeds"], summary["folds"], summary["dof"]) == (3000, [0], 3, 18)
+    assert set(summary["methods"]) == {"reuse:2", "flat", "a3c"} and summary["step_resolution"] > 0
     rows = _read(os.path.join(out, "curves.csv"))
     assert tuple(rows[0]) == CURVE_COLUMNS
-    assert {(r["method"], r["seed"]) for r in rows} == {(m, s) for m in ("reuse", "flat", "a3c") for s in "01"}
-    for m in ("reuse", "flat", "a3c"):
-        for s in "01":
-            steps = [int(r["env_steps"]) for r in rows if r["method"] == m and r["seed"] == s]
-            assert steps[0] == 0 and steps == sorted(steps) and steps[-1] >= 3000, (m, s, steps)
-            assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows if r["method"] == m)
-    # Layer 2 starts where layer 1's steps end: 2 local iterations x 16 worlds x 24 steps.
-    layer2 = [int(r["env_steps"]) for r in rows if r["method"] == "reuse" and r["phase"] == "layer 2"]
-    assert layer2[0] == 2 * 16 * 24
+    for m in ("reuse:2", "flat", "a3c"):
+        steps = [int(r["env_steps"]) for r in rows if r["method"] == m]
+        assert steps[0] == 0 and steps == sorted(steps) and 2000 <= steps[-1] <= 3000, (m, steps)
+        assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows if r["method"] == m)
+    layer2 = [int(r["env_steps"]) for r in rows if r["method"] == "reuse:2" and r["phase"] == "layer 2"]
+    assert layer2[0] == 2 * 16 * 24  # layer 2 starts where layer 1's 2 iterations x 16 worlds x 24 steps end
     rewards = _read(os.path.join(out, "rewards.csv"))
-    assert tuple(rewards[0]) == REWARD_COLUMNS and {r["method"] for r in rewards} == {"reuse", "flat", "a3c"}
-    assert min(int(r["env_steps"]) for r in rewards if r["method"] == "reuse") > 2 * 16 * 24  # layer 2 only
+    assert tuple(rewards[0]) == REWARD_COLUMNS and {r["method"] for r in rewards} == {"reuse:2", "flat", "a3c"}
+    for sub in ("reuse_l1_2/seed0/global", "flat/seed0", "a3c/seed0"):  # every method trained the 3-fold snake
+        assert json.load(open(os.path.join(out, sub, "spec.json")))["n"] == 3, sub
     for name in ("success.png", "reward.png"):
         with open(os.path.join(out, name), "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
-    summary = json.load(open(os.path.join(out, "summary.json")))
-    assert set(summary["methods"]) == {"reuse", "flat", "a3c"} and summary["budget"] == 3000
-    # A second run reads the finished runs instead of training again.
-    assert main(argv) == 0
-    assert "done before" in capsys.readouterr().out
-    assert main(["compare", "--quick", "--budget", "100", "--methods", "reuse", "--seeds", "5", "--out", out]) == 2
+    os.remove(os.path.join(out, "summary.json"))
+    assert main(["compare", "--report-only", "--out", out]) == 0  # no --seeds / --methods / --folds needed
+    assert json.load(open(os.path.join(out, "summary.json"))) == summary
+    capsys.readouterr()
+    assert main(argv[:-4] + ["--out", out]) == 0  # in-process now (no --jobs): reads the finished runs
+    assert capsys.readouterr().out.count("done before") == 3
+    assert main(["compare", "--quick", "--budget", "100", "--methods", "reuse", "--out", out]) == 2
     assert "--budget: got 100, allowed: more than layer 1's 768 steps" in capsys.readouterr().err
