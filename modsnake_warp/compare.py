@@ -545,6 +545,11 @@ def _ratio(summary: dict, budget: int, reuse_key: str = "reuse") -> dict | None:
     return {"value": flat["iqm"] / reuse["iqm"], "kind": "measured"}
 
 
+def _unit(steps: float) -> tuple[float, str]:
+    """(scale, unit) to print step counts of this size: millions, or thousands for smoke-test budgets."""
+    return (1e6, "M") if steps >= 1e6 else (1e3, "k")
+
+
 def _per_seed(s: dict, scale: float = 1e6, unit: str = "M") -> str:
     return " / ".join("never" if v is None else f"{v / scale:.2f}{unit}" for v in s["per_seed"].values())
 
@@ -556,20 +561,21 @@ def format_table(summary: dict) -> str:
     pct = round(100 * summary["target_success_rate"])
     low = round(100 * summary["low_target_success_rate"])
     n = len(summary["seeds"])
+    sc, u = _unit(summary["budget"])
     lines = [f"| method | seeds at {low} % | env steps to {low} % | seeds at {pct} % | env steps to {pct} % | "
              f"per seed to {pct} % | final held-out success | best held-out success |",
              "|---|---:|---:|---:|---:|---|---:|---:|"]
     for m, r in summary["methods"].items():
         lines.append(f"| {m} | {r['seeds_reaching_low_target']}/{n} | "
-                     f"{format_estimate(r['steps_to_low_target'], 1e6, 'M')} | {r['seeds_reaching_target']}/{n} | "
-                     f"{format_estimate(r['steps_to_target'], 1e6, 'M')} | {_per_seed(r['steps_to_target'])} | "
+                     f"{format_estimate(r['steps_to_low_target'], sc, u)} | {r['seeds_reaching_target']}/{n} | "
+                     f"{format_estimate(r['steps_to_target'], sc, u)} | {_per_seed(r['steps_to_target'], sc, u)} | "
                      f"{format_estimate(r['final_success_rate'], 0.01, ' %', 1)} | "
                      f"{format_estimate(r['best_success_rate'], 0.01, ' %', 1)} |")
     lines.append(f"\n{summary.get('folds', 2)} folds ({summary.get('dof', '?')} DOF), budget "
-                 f"{summary['budget'] / 1e6:.2f}M env steps per method and seed, {n} seeds. Env steps to X %: the "
-                 f"first held-out evaluation at or above X % within the budget; evaluations every "
-                 f"{summary['eval_every'] / 1e6:.2f}M steps, so each is known to within "
-                 f"{summary['step_resolution'] / 1e6:.3f}M steps (the curves' step resolution). Cells: interquartile "
+                 f"{summary['budget'] / sc:.2f}{u} env steps per method and seed, {n} seed{'s' * (n != 1)}. Env steps "
+                 f"to X %: the first held-out evaluation at or above X % within the budget; evaluations every "
+                 f"{summary['eval_every'] / sc:.2f}{u} steps, so each is known to within "
+                 f"{summary['step_resolution'] / sc:.3f}{u} steps (the curves' step resolution). Cells: interquartile "
                  "mean [95 % bootstrap interval] over seeds (with fewer than 4 seeds the IQM is the mean); "
                  "≥: a lower bound, seeds that never reached X counted at the budget.")
     for m, ratio in summary.get("ratio_flat_over_reuse", {}).items():
