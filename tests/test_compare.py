@@ -10,11 +10,22 @@ import numpy as np
 import pytest
 import torch
 
-from modsnake_warp.cli import main
 from modsnake_warp import compare as cmp
-from modsnake_warp.compare import (CURVE_COLUMNS, REWARD_COLUMNS, CompareConfig, config_from_flags, discover,
-                                   first_crossing, iterations_within, only_arg, parse_only, report, run_one,
-                                   scaling_report)
+from modsnake_warp.cli import main
+from modsnake_warp.compare import (
+    CURVE_COLUMNS,
+    REWARD_COLUMNS,
+    CompareConfig,
+    config_from_flags,
+    discover,
+    first_crossing,
+    iterations_within,
+    only_arg,
+    parse_only,
+    report,
+    run_one,
+    scaling_report,
+)
 from modsnake_warp.curves import Curve
 from modsnake_warp.train.a3c import RunningNorm
 
