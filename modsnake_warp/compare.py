@@ -100,9 +100,14 @@ def config_from_flags(quick: bool = False, **given) -> CompareConfig:
     kw = {k: v for k, v in given.items() if v is not None}
     if quick:
         kw = {**QUICK_COMPARE, **kw}
-    if kw.get("local_dir") is not None and "methods" not in kw:
+    local_dir = kw.get("local_dir")
+    if local_dir is not None and "methods" not in kw:
         kw["methods"] = (*DEFAULT_METHODS, "reuse_pretrained")
-    return CompareConfig(quick=quick, **kw)
+    cfg = CompareConfig(quick=quick, **kw)
+    if local_dir is not None and not os.path.isfile(os.path.join(local_dir, "policy.pt")):
+        # before any run directory is made (a report of finished runs does not need the policy any more)
+        raise ConfigError(f"--local: {local_dir} holds no policy.pt, allowed: a 'modsnake train local' output")
+    return cfg
 
 
 def _valid_method(m: str) -> bool:
@@ -265,8 +270,6 @@ def _run_reuse_pretrained(out: str, cfg: CompareConfig, seed: int, device: str, 
     (the local policy's own training steps are not counted; they are recorded as ``local_env_steps``)."""
     from .train.run_dir import recorded_env_steps
 
-    if not os.path.isfile(os.path.join(cfg.local_dir, "policy.pt")):
-        raise ConfigError(f"--local: {cfg.local_dir} holds no policy.pt, allowed: a 'modsnake train local' output")
     c2, gm = _layer2(out, cfg.local_dir, cfg, seed, device, say, offset=0)
     return {"points": c2.points, "rewards": c2.rewards, "final_success_rate": gm["success_rate"],
             "env_steps": gm["env_steps"], "layer1_env_steps": 0, "local_dir": os.path.abspath(cfg.local_dir),

@@ -107,16 +107,20 @@ def test_compare_config_rejects_bad_input():
         CompareConfig(methods=("reuse_pretrained",))
     with pytest.raises(ConfigError, match="--local: got 'x' but --methods"):
         CompareConfig(methods=("flat",), local_dir="x")
+    with pytest.raises(ConfigError, match="--local: x holds no policy.pt"):
+        config_from_flags(False, methods=("reuse_pretrained",), local_dir="x")
 
 
-def test_quick_is_a_small_comparison_and_local_adds_the_pretrained_method():
+def test_quick_is_a_small_comparison_and_local_adds_the_pretrained_method(tmp_path):
     q = config_from_flags(True)
     assert (q.budget, q.eval_every, q.seeds, q.quick) == (3000, 1000, (0,), True)
     assert config_from_flags(True, budget=5000, seeds=(1, 2)).budget == 5000
     full = config_from_flags(False)
     assert (full.budget, full.seeds, full.methods, full.folds) == (10_000_000, (0, 1, 2), ("reuse", "flat", "a3c"), 2)
-    assert config_from_flags(False, local_dir="d").methods == ("reuse", "flat", "a3c", "reuse_pretrained")
-    assert config_from_flags(False, local_dir="d", methods=("reuse_pretrained",)).methods == ("reuse_pretrained",)
+    d = str(tmp_path)
+    open(os.path.join(d, "policy.pt"), "w").close()
+    assert config_from_flags(False, local_dir=d).methods == ("reuse", "flat", "a3c", "reuse_pretrained")
+    assert config_from_flags(False, local_dir=d, methods=("reuse_pretrained",)).methods == ("reuse_pretrained",)
 
 
 def _read(path):
