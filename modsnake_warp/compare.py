@@ -525,10 +525,15 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
                [{"method": m, "seed": s, **p} for (m, s), r in runs.items() for p in r["rewards"]])
     summary = summarize(runs, cfg)
     write_json(os.path.join(out, "summary.json"), summary)
+    # Every run's own record (final success, steps, layer-1 choice, wall time) beside the summary, so that
+    # checking in a comparison's report directory checks in the metrics of every run it reports.
+    write_json(os.path.join(out, "runs.json"), {m: {s: {k: v for k, v in runs[(m, s)].items()
+                                                       if k not in ("points", "rewards")} for s in cfg.seeds}
+                                                for m in cfg.methods})
     plot_success(os.path.join(out, "success.png"), runs, cfg, TARGET, summary["step_resolution"])
     plot_rewards(os.path.join(out, "reward.png"), runs, cfg)
     say(format_table(summary))
-    say(f"[compare] wrote {out}/curves.csv, rewards.csv, summary.json, success.png, reward.png")
+    say(f"[compare] wrote {out}/curves.csv, rewards.csv, summary.json, runs.json, success.png, reward.png")
     return summary
 
 

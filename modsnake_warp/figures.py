@@ -147,5 +147,6 @@ def plot_scaling(path: str, rows: list[dict], targets) -> None:
         ax.set_title(f"to {100 * rate:.0f} % held-out success", fontsize=9)
     np.atleast_1d(axes)[0].plot([], [], "^", mfc="none", color="k", label="lower bound (seeds at budget)")
     np.atleast_1d(axes)[0].plot([], [], color="0.5", lw=2, label="budget")
+    res = max(r["step_resolution"] for r in rows)
     _finish(plt, fig, axes, path, "env steps to the target against the snake's DOF (IQM over seeds, 95 % "
-            "bootstrap interval)", "environment control steps", xlabel="degrees of freedom (n folds x k joints)")
+            f"bootstrap interval); step resolution up to {res / 1e6:.3g}M", "environment control steps", xlabel="degrees of freedom (n folds x k joints)")

@@ -178,6 +178,8 @@ def test_report_gives_per_seed_values_iqm_bootstrap_interval_and_resolution(tmp_
     assert f["steps_to_target"]["iqm"] == pytest.approx((800 + 800 + 1000) * U / 3)  # seed 2 counted at the budget
     assert s4["ratio_flat_over_reuse"]["reuse"]["kind"].startswith("lower bound")
     assert f["best_success_rate"]["per_seed"][2] == 0.89  # its 95 % point lies past the budget
+    runs = json.load(open(os.path.join(d4, "runs.json")))
+    assert runs["flat"]["2"]["final_success_rate"] == 0.8 and "points" not in runs["flat"]["2"]
     rows = _read(os.path.join(d4, "curves.csv"))
     assert max(int(x["env_steps"]) for x in rows) == 1000 * U  # the point at 1010 is past the budget: dropped
     table = capsys.readouterr().out
