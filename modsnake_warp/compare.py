@@ -270,10 +270,13 @@ def _run_reuse_pretrained(out: str, cfg: CompareConfig, seed: int, device: str, 
     (the local policy's own training steps are not counted; they are recorded as ``local_env_steps``)."""
     from .train.run_dir import recorded_env_steps
 
-    c2, gm = _layer2(out, cfg.local_dir, cfg, seed, device, say, offset=0)
+    local_dir = cfg.local_dir
+    if local_dir is None:  # CompareConfig refuses reuse_pretrained without --local; a direct call may not
+        raise ConfigError("--local: missing, allowed: the layer-1 policy directory that reuse_pretrained reuses")
+    c2, gm = _layer2(out, local_dir, cfg, seed, device, say, offset=0)
     return {"points": c2.points, "rewards": c2.rewards, "final_success_rate": gm["success_rate"],
-            "env_steps": gm["env_steps"], "layer1_env_steps": 0, "local_dir": os.path.abspath(cfg.local_dir),
-            "local_env_steps": recorded_env_steps(cfg.local_dir), "train_wall_s": gm["train_wall_s"]}
+            "env_steps": gm["env_steps"], "layer1_env_steps": 0, "local_dir": os.path.abspath(local_dir),
+            "local_env_steps": recorded_env_steps(local_dir), "train_wall_s": gm["train_wall_s"]}
 
 
 def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
@@ -326,7 +329,7 @@ def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
     if base == "reuse":
         return done.get("local_iterations") == cfg.local_iterations
     if base == "reuse_pretrained":
-        return done.get("local_dir") == os.path.abspath(cfg.local_dir)
+        return cfg.local_dir is not None and done.get("local_dir") == os.path.abspath(cfg.local_dir)
     return True
 
 
