@@ -298,8 +298,20 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     from .curves import Curve
     from .train.driver import train_a3c_stage
 
-    a3c = {**(QUICK_A3C["a3c"] if cfg.quick else {}), "total_env_steps": cfg.budget}
-    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": a3c, **_spec_overrides(cfg)}
+    from .train.a3c import A3CConfig
+    from .train.presets import load_preset
+    from .validate import from_dict
+
+    a3c = {**load_preset("a3c")["a3c"], **(QUICK_A3C["a3c"] if cfg.quick else {})}
+    ac = from_dict(A3CConfig, {**a3c, "total_env_steps": cfg.budget}, "A3CConfig")
+    # A worker starts a rollout while the shared count is below total_env_steps and adds its steps after it, so
+    # all workers together can pass the total by workers x one rollout: stop that much early to stay within.
+    chunk = ac.worlds_per_worker * ac.n_steps
+    cap = cfg.budget - ac.workers * chunk + 1
+    if cap < chunk:
+        raise ConfigError(f"--budget: {cfg.budget} steps leave no room for A3C's {ac.workers} workers x one rollout "
+                          f"({chunk} steps each), allowed: a larger --budget")
+    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": {**a3c, "total_env_steps": cap}, **_spec_overrides(cfg)}
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="A3C")
     say(f"[compare] a3c seed {seed}: {cfg.budget} steps -> {out}")
     # A3C's workers share CPU tensors (Hogwild): it runs on the CPU whatever --device the PPO methods use.

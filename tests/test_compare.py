@@ -88,6 +88,25 @@ def test_no_point_past_the_budget_is_counted():
         iterations_within(100, 384, "flat PPO")
 
 
+def test_a3c_stops_early_enough_that_its_workers_cannot_pass_the_budget(tmp_path, monkeypatch):
+    from modsnake_warp import training
+
+    seen = {}
+
+    def fake_a3c(out, *, device, overrides, seed, curve):
+        seen.update(overrides)
+        return {"success_rate": 0.0, "env_steps": 0, "train_wall_s": 0.0}
+
+    monkeypatch.setattr(training, "train_a3c_stage", fake_a3c)
+    cmp._run_a3c(str(tmp_path), CompareConfig(budget=10_000_000), 0, "cpu", print)
+    # Default A3C: 2 workers x 64 worlds x 5-step rollouts; each may start one more rollout below the total.
+    assert seen["a3c"]["total_env_steps"] == 10_000_000 - 2 * 64 * 5 + 1
+    assert seen["spec"] == {"n": 2}
+    cmp._run_a3c(str(tmp_path), CompareConfig(budget=3000, quick=True, folds=4), 0, "cpu", print)
+    assert seen["a3c"]["total_env_steps"] == 3000 - 2 * 8 * 5 + 1 and seen["a3c"]["hidden"] == [32, 32]
+    assert seen["spec"] == {"n": 4}
+
+
 def test_compare_config_rejects_bad_input():
     from modsnake_warp.validate import ConfigError
 
@@ -288,6 +307,8 @@ def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
     assert tuple(rewards[0]) == REWARD_COLUMNS and {r["method"] for r in rewards} == {"reuse:2", "flat", "a3c"}
     for sub in ("reuse_l1_2/seed0/global", "flat/seed0", "a3c/seed0"):  # every method trained the 3-fold snake
         assert json.load(open(os.path.join(out, sub, "spec.json")))["n"] == 3, sub
+    for m in ("reuse_l1_2", "flat", "a3c"):  # no method trained past the budget (A3C's workers stop early enough)
+        assert json.load(open(os.path.join(out, m, "seed0", "curve.json")))["env_steps"] <= 3000, m
     for name in ("success.png", "reward.png"):
         with open(os.path.join(out, name), "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
