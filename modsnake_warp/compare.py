@@ -13,8 +13,9 @@ seam point, at the end of layer 1, judges the very local policy that layer 2 the
 best-validated one), not the last iteration's. ``reuse_pretrained`` is layer 2 alone over a local policy the
 user already has (``--local DIR``): its curve starts at zero and its budget is all layer 2.
 
-No step past the budget is trained or counted: iterations are rounded down to fit, and points past the budget
-(A3C's asynchronous workers can overshoot by a few steps) are dropped from every figure and number. Every
+No step past the budget is trained or counted: PPO iterations are rounded down to fit, A3C's workers stop one
+rollout each early (their last rollouts run asynchronously), and any point past the budget (a run from before
+these rules) is dropped from every figure and number. Every
 steps-to-X figure is the first held-out evaluation at or above X, so it is known only to within the gap between
 evaluations: the report states that step resolution beside it.
 """
