@@ -297,9 +297,8 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict
 
 def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     from .curves import Curve
-    from .train.driver import train_a3c_stage
-
     from .train.a3c import A3CConfig
+    from .train.driver import train_a3c_stage
     from .train.presets import load_preset
     from .validate import from_dict
 

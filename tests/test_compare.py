@@ -89,7 +89,7 @@ def test_no_point_past_the_budget_is_counted():
 
 
 def test_a3c_stops_early_enough_that_its_workers_cannot_pass_the_budget(tmp_path, monkeypatch):
-    from modsnake_warp import training
+    from modsnake_warp.train import driver as training
 
     seen = {}
 
@@ -239,10 +239,10 @@ def test_report_only_refuses_mixed_or_incomplete_directories(tmp_path):
 def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkeypatch):
     """Layer 1's best validated iteration (the exported policy layer 2 reuses) is made iteration 1 of 3: the
     curve's point at the end of layer 1 must be the zero-theta stack with that policy, not with the last one."""
-    from modsnake_warp.train import driver as training
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
     from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
     from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.train import driver as training
 
     monkeypatch.setattr(cmp, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
     calls = []
