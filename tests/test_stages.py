@@ -11,14 +11,16 @@ from modsnake_warp.validate import ConfigError
 def test_every_dispatch_lists_the_stages_of_the_table():
     from modsnake_warp.bench.envs import ENV_KINDS, STAGE_OF
     from modsnake_warp.cli import build_parser
-    from modsnake_warp.compare import METHODS, RUNNERS
+    from modsnake_warp.compare import DEFAULT_METHODS, METHODS, RUNNERS
     from modsnake_warp.train.presets import load_preset
     from modsnake_warp.usd.cli import ROLLOUT_ENVS
 
     assert list(STAGES) == ["local", "global", "flat", "a3c"]
     for name, entry in STAGES.items():
         assert load_preset(name) == entry.preset and load_preset(name) is not entry.preset  # a copy
-    assert METHODS == ("reuse", "flat", "a3c") and set(RUNNERS) == set(METHODS)
+    # compare's methods are the table's, plus reuse_pretrained: the reuse method's last stage alone.
+    assert DEFAULT_METHODS == ("reuse", "flat", "a3c") and METHODS == (*DEFAULT_METHODS, "reuse_pretrained")
+    assert set(RUNNERS) == set(METHODS)
     assert ROLLOUT_ENVS == ("local", "global", "flat")
     assert STAGE_OF == {"local": "local", "reuse": "global", "flat": "flat"}
     assert ENV_KINDS == ("sim", "local", "reuse", "flat")
