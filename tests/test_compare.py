@@ -93,7 +93,7 @@ def test_a3c_stops_early_enough_that_its_workers_cannot_pass_the_budget(tmp_path
 
     seen = {}
 
-    def fake_a3c(out, *, device, overrides, seed, curve):
+    def fake_a3c(out, *, device, overrides, seed, curve, force):
         seen.update(overrides)
         return {"success_rate": 0.0, "env_steps": 0, "train_wall_s": 0.0}
 
