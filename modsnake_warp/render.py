@@ -63,7 +63,7 @@ def check_render_out(out: str) -> str:
         raise ConfigError(f"--out: folder {os.path.dirname(path)} does not exist, allowed: a path in an existing folder")
     if ext == ".mp4":
         try:
-            import imageio_ffmpeg  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401  # pyright: ignore[reportMissingImports]  (optional extra mp4)
         except ImportError:
             raise ConfigError("--out: .mp4 needs the package imageio-ffmpeg (pip install 'modsnake-warp[mp4]'), "
                               "allowed without it: .gif") from None
@@ -178,7 +178,7 @@ def write_animation(frames, out: str, fps: int) -> int:
             images[0].save(tmp, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
                            optimize=False, disposal=1)
         else:
-            import imageio_ffmpeg
+            import imageio_ffmpeg  # pyright: ignore[reportMissingImports]  (optional extra mp4)
 
             writer = None
             for f in frames:
