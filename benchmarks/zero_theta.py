@@ -35,7 +35,6 @@ def main():
     args = build_parser().parse_args()
     import torch
 
-    from modsnake_warp import SnakeSpec
     from modsnake_warp.envs import ReuseConfig, ReuseEnv
     from modsnake_warp.evaluate import run_episodes
     from modsnake_warp.policy_io import load_policy_dir
@@ -43,11 +42,14 @@ def main():
 
     setup_runtime("cpu")
     reuse = ReuseConfig(anchor=args.anchor, segment=args.segment, decimation=args.decimation)
-    env = ReuseEnv(SnakeSpec(n=args.folds), load_policy_dir(args.local), reuse=reuse, num_envs=args.episodes,
+    local = load_policy_dir(args.local)
+    # The snake of the local policy's folds (its dynamics too: gain profile, armature, solver), n of them.
+    env = ReuseEnv(local.spec.replace(n=args.folds), local, reuse=reuse, num_envs=args.episodes,
                    seed=goal_seed(args.goals))
     res = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
     res.pop("final_distance_m")
-    print(json.dumps({"folds": args.folds, "anchor": args.anchor, "segment": args.segment, "goals": args.goals,
+    print(json.dumps({"folds": args.folds, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
+                      "solver": local.spec.solver, "anchor": args.anchor, "segment": args.segment, "goals": args.goals,
                       "goal_seed": goal_seed(args.goals), **res}, indent=2))
 
 
