@@ -286,7 +286,8 @@ def step_chains(
     body_qd: wp.array[wp.spatial_vector],
 ):
     """chain_start [C+1] joint ranges; joint_q/qd_in [J] -> joint_q/qd [J] after substeps * dt (may alias the
-    inputs), body_q/body_qd [B] world frames / COM twists; scratch slot = chain * slot_chain + link * slot_link."""
+    inputs), body_q/body_qd [B] world frames / COM twists; scratch slot = chain * slot_chain + link * slot_link.
+    substeps = 0: only qdd [J] at the input state (the accelerations a step of dt would use), nothing else written."""
     chain = wp.tid()
     first = chain_start[chain]
     count = chain_start[chain + 1] - first
@@ -294,6 +295,16 @@ def step_chains(
         joint_q[first + i] = joint_q_in[first + i]
         joint_qd[first + i] = joint_qd_in[first + i]
     g = chain_gravity(gravity, body_world[joint_child[first]])
+    if substeps == 0:
+        chain_accelerations(
+            first, count, chain * slot_chain, slot_link,
+            joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
+            joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
+            joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
+            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
+            s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
+        )  # fmt: skip
+        return
     for s in range(substeps):
         chain_accelerations(
             first, count, chain * slot_chain, slot_link,
@@ -314,61 +325,6 @@ def step_chains(
             joint_q[j] = joint_q[j] + dt * qd0 + c2 * dt * dt * x
     write_chain_bodies(first, count, joint_X_p, joint_X_c, joint_axis, joint_child, body_com, joint_q, joint_qd,
                        body_q, body_qd)  # fmt: skip
-
-
-@wp.kernel
-def eval_chain_qdd(
-    chain_start: wp.array[int],
-    dt: float,
-    scheme: wp.vec3,
-    slot_chain: int,
-    slot_link: int,
-    joint_X_p: wp.array[wp.transform],
-    joint_X_c: wp.array[wp.transform],
-    joint_axis: wp.array[wp.vec3],
-    joint_child: wp.array[int],
-    body_world: wp.array[int],
-    body_mass: wp.array[float],
-    body_com: wp.array[wp.vec3],
-    body_inertia: wp.array[wp.mat33],
-    joint_armature: wp.array[float],
-    joint_target_ke: wp.array[float],
-    joint_target_kd: wp.array[float],
-    joint_damping: wp.array[float],
-    joint_stiffness: wp.array[float],
-    joint_rest_q: wp.array[float],
-    joint_limit_lower: wp.array[float],
-    joint_limit_upper: wp.array[float],
-    joint_limit_ke: wp.array[float],
-    joint_limit_kd: wp.array[float],
-    gravity: wp.array[wp.vec3],
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
-    joint_target_q: wp.array[float],
-    joint_target_qd: wp.array[float],
-    joint_f: wp.array[float],
-    s_S: wp.array[wp.spatial_vector],
-    s_c: wp.array[wp.spatial_vector],
-    s_p: wp.array[wp.spatial_vector],
-    s_Ic: wp.array[wp.mat33],
-    s_mc: wp.array[wp.vec4],
-    s_U: wp.array[wp.spatial_vector],
-    s_Du: wp.array[wp.vec2],
-    qdd: wp.array[float],
-):
-    """chain_start [C+1]; joint_q/qd [J] -> qdd [J], the accelerations one implicit step of dt would use."""
-    chain = wp.tid()
-    first = chain_start[chain]
-    count = chain_start[chain + 1] - first
-    g = chain_gravity(gravity, body_world[joint_child[first]])
-    chain_accelerations(
-        first, count, chain * slot_chain, slot_link,
-        joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
-        joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
-        joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-        joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
-        s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
-    )  # fmt: skip
 
 
 _MODEL_INPUTS = (
@@ -447,16 +403,15 @@ def launch_eval_chain_qdd(
     joint_target_q: wp.array,
     joint_target_qd: wp.array,
     joint_f: wp.array,
+    body_q: wp.array,
+    body_qd: wp.array,
     qdd: wp.array,
 ) -> None:
     """Write into ``qdd`` [J] the joint accelerations of every chain at the given state, with the drive,
-    spring and limit terms implicit over ``dt`` [s] (``dt = 0``: the plain forward dynamics)."""
-    wp.launch(
-        eval_chain_qdd,
-        dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, float(dt), wp.vec3(*scheme), scratch.slot_chain, scratch.slot_link]
-        + [getattr(model, name) for name in _MODEL_INPUTS]
-        + [joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f],
-        outputs=scratch.arrays() + [qdd],
-        device=chain_start.device,
-    )
+    spring and limit terms implicit over ``dt`` [s] (``dt = 0``: the plain forward dynamics); the state's arrays
+    (``joint_q``, ``joint_qd``, ``body_q``, ``body_qd``) are left as they are (``step_chains`` with 0 substeps)."""
+    launch_step_chains(
+        model=model, chain_start=chain_start, scratch=scratch, substeps=0, dt=dt, scheme=scheme,
+        joint_q_in=joint_q, joint_qd_in=joint_qd, joint_target_q=joint_target_q, joint_target_qd=joint_target_qd,
+        joint_f=joint_f, qdd=qdd, joint_q=joint_q, joint_qd=joint_qd, body_q=body_q, body_qd=body_qd,
+    )  # fmt: skip

@@ -141,6 +141,8 @@ class SolverChain:
             joint_target_q=control.joint_target_q,
             joint_target_qd=control.joint_target_qd,
             joint_f=control.joint_f,
+            body_q=state.body_q,
+            body_qd=state.body_qd,
             qdd=self.qdd,
         )
         return self.qdd
