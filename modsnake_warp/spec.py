@@ -19,6 +19,10 @@ SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 GAIN_PROFILES = ("uniform", "inertia", "servo")
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
+# The chain solver with servo armature: the folds' coupled fast modes need shorter steps from 3 folds on
+# (measured against MuJoCo at 0.5 ms, 3x6, armature 0.05: 335 / 57 / 10 mrad at 2 / 4 / 8 substeps; MuJoCo at
+# its default 4: 30 mrad). The inertia profile is within the bound at 2 up to 4x6 (15.5 mrad; MuJoCo 22).
+CHAIN_SERVO_SUBSTEPS = 8
 #: Upper bounds a real run could want (a serpentine arm of up to 64 x 64 joints, a controller of up to 1 kHz);
 #: a value past them is a typo that would otherwise hang (control_hz=1e9: 2e9 steps per episode) or run out of
 #: memory. [-, -, -]
@@ -76,7 +80,7 @@ class SnakeSpec:
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
     solver: str = "auto"  # "chain" (ours) | "featherstone" | "mujoco" (Newton's) | "auto" (= chain)
-    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain [-]
+    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain (8 servo) [-]
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 
@@ -162,8 +166,14 @@ class SnakeSpec:
         return "chain"
 
     def resolved_substeps(self, device: str) -> int:
-        """Substeps per control step for the solver used on ``device``."""
-        return self.substeps if self.substeps is not None else DEFAULT_SUBSTEPS[self.resolved_solver(device)]
+        """Substeps per control step for the solver used on ``device`` (the chain solver takes
+        ``CHAIN_SERVO_SUBSTEPS`` with the servo gain profile)."""
+        if self.substeps is not None:
+            return self.substeps
+        solver = self.resolved_solver(device)
+        if solver == "chain" and self.gain_profile == "servo":
+            return CHAIN_SERVO_SUBSTEPS
+        return DEFAULT_SUBSTEPS[solver]
 
     @property
     def control_dt(self) -> float:

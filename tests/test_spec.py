@@ -15,6 +15,8 @@ def test_defaults():
     assert s.resolved_substeps("cpu") == 2 and s.resolved_substeps("cuda:0") == 2
     assert s.replace(solver="featherstone").resolved_substeps("cpu") == 10
     assert s.replace(solver="mujoco").resolved_substeps("cuda:0") == 4
+    assert s.replace(gain_profile="servo").resolved_substeps("cpu") == 8  # coupled folds need shorter steps
+    assert s.replace(gain_profile="servo", substeps=4).resolved_substeps("cpu") == 4
     assert [s.axis_of(j) for j in range(6)] == ["z", "y", "z", "y", "z", "y"]
 
 
