@@ -46,13 +46,16 @@ def main():
     p.add_argument("--worlds", type=int, default=32)
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--hold", type=int, default=25, help="control steps per random target (default 25 = 0.5 s)")
+    p.add_argument("--folds", type=int, default=2, help="n of the snake (default 2)")
+    p.add_argument("--gain-profile", default="inertia", help="SnakeSpec.gain_profile (default inertia)")
+    p.add_argument("--armature", type=float, default=0.01, help="SnakeSpec.armature (default 0.01)")
     args = p.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     torch.set_num_threads(1)
     from modsnake_warp import SnakeSpec
 
     SnakeSpec.check_explicit_stability = lambda self, *a: None  # pyright: ignore[reportAttributeAccessIssue]  measure the coarse runs instead of refusing them
-    base = SnakeSpec(solver=args.solver)
+    base = SnakeSpec(solver=args.solver, n=args.folds, gain_profile=args.gain_profile, armature=args.armature)
     ref_solver = args.ref_solver or args.solver
     ref_spec = base.replace(solver=ref_solver, substeps=args.ref_substeps)
     ref_q, ref_tip = trajectory(ref_spec, args.worlds, args.steps, args.hold)
