@@ -295,7 +295,7 @@ def step_chains(
         joint_q[first + i] = joint_q_in[first + i]
         joint_qd[first + i] = joint_qd_in[first + i]
     g = chain_gravity(gravity, body_world[joint_child[first]])
-    if substeps == 0:
+    for s in range(wp.max(substeps, 1)):
         chain_accelerations(
             first, count, chain * slot_chain, slot_link,
             joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
@@ -304,16 +304,8 @@ def step_chains(
             joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
             s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
         )  # fmt: skip
-        return
-    for s in range(substeps):
-        chain_accelerations(
-            first, count, chain * slot_chain, slot_link,
-            joint_X_p, joint_X_c, joint_axis, joint_child, body_mass, body_com, body_inertia,
-            joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
-            joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
-            joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
-            s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
-        )  # fmt: skip
+        if substeps == 0:  # accelerations only
+            return
         # The position update the implicit terms assumed: q' = q + dt qd + c2 dt^2 qdd (c2 = 1: symplectic
         # Euler, q' = q + dt qd'; c2 = 1/2: trapezoid, q' = q + dt (qd + qd') / 2).
         c2 = scheme[2]
@@ -377,7 +369,8 @@ def launch_step_chains(
     body_q: wp.array,
     body_qd: wp.array,
 ) -> None:
-    """Advance every chain of ``model`` (a Newton Model) by ``substeps`` steps of ``dt`` [s]: reads the state
+    """Advance every chain of ``model`` (a Newton Model) by ``substeps`` steps of ``dt`` [s] (0: only ``qdd`` at
+    the input state, the accelerations a step of ``dt`` would use; nothing else written): reads the state
     (``joint_q_in``, ``joint_qd_in``) and control, writes ``joint_q``, ``joint_qd`` (may be the inputs),
     ``body_q`` and ``body_qd``; ``qdd`` [J] is left holding the last substep's accelerations."""
     wp.launch(
@@ -390,28 +383,3 @@ def launch_step_chains(
         device=chain_start.device,
     )
 
-
-def launch_eval_chain_qdd(
-    *,
-    model,
-    chain_start: wp.array,
-    scratch: ChainScratch,
-    dt: float,
-    scheme: tuple[float, float, float],
-    joint_q: wp.array,
-    joint_qd: wp.array,
-    joint_target_q: wp.array,
-    joint_target_qd: wp.array,
-    joint_f: wp.array,
-    body_q: wp.array,
-    body_qd: wp.array,
-    qdd: wp.array,
-) -> None:
-    """Write into ``qdd`` [J] the joint accelerations of every chain at the given state, with the drive,
-    spring and limit terms implicit over ``dt`` [s] (``dt = 0``: the plain forward dynamics); the state's arrays
-    (``joint_q``, ``joint_qd``, ``body_q``, ``body_qd``) are left as they are (``step_chains`` with 0 substeps)."""
-    launch_step_chains(
-        model=model, chain_start=chain_start, scratch=scratch, substeps=0, dt=dt, scheme=scheme,
-        joint_q_in=joint_q, joint_qd_in=joint_qd, joint_target_q=joint_target_q, joint_target_qd=joint_target_qd,
-        joint_f=joint_f, qdd=qdd, joint_q=joint_q, joint_qd=joint_qd, body_q=body_q, body_qd=body_qd,
-    )  # fmt: skip

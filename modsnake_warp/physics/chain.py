@@ -6,7 +6,7 @@ import newton
 import numpy as np
 import warp as wp
 
-from ..kernels.chain import ChainScratch, launch_eval_chain_qdd, launch_step_chains
+from ..kernels.chain import ChainScratch, launch_step_chains
 
 # Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
 # Integrator name -> (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
@@ -58,6 +58,7 @@ class SolverChain:
         self.chain_start = wp.array(starts, dtype=int, device=self.device)
         self.scratch = ChainScratch(self.num_chains, self.max_links, self.device)
         self.qdd = wp.zeros(model.joint_dof_count, dtype=float, device=self.device)
+        self._default_control = None
 
     # ------------------------------------------------------------------ model checks
     @staticmethod
@@ -105,15 +106,26 @@ class SolverChain:
     def step(self, state_in, state_out, control, contacts, dt: float) -> None:
         """Advance ``dt`` [s] from ``state_in`` to ``state_out`` (they may be the same State) in
         :attr:`substeps` steps; ``contacts`` is ignored (chains have none)."""
-        if control is None:
-            control = self.model.control()  # Newton solvers accept None: no targets, no forces
-            self._default_control = control
+        self._launch(state_in, state_out, control, self.substeps, dt / self.substeps)
+
+    def eval_qdd(self, state, control, dt: float = 0.0) -> wp.array:
+        """The joint accelerations [rad/s^2] at ``state`` (drive terms implicit over ``dt``; 0 = plain forward
+        dynamics), in :attr:`qdd` [J]; ``state`` is left as it is. For tests and analysis."""
+        self._launch(state, state, control, 0, dt)
+        return self.qdd
+
+    def _launch(self, state_in, state_out, control, substeps: int, dt: float) -> None:
+        """``substeps`` steps of ``dt`` [s]; 0 substeps: the accelerations at ``state_in`` alone."""
+        if control is None:  # Newton solvers accept None: no targets, no forces
+            if self._default_control is None:
+                self._default_control = self.model.control()
+            control = self._default_control
         launch_step_chains(
             model=self.model,
             chain_start=self.chain_start,
             scratch=self.scratch,
-            substeps=self.substeps,
-            dt=dt / self.substeps,
+            substeps=substeps,
+            dt=dt,
             scheme=SCHEMES[self.integrator],
             joint_q_in=state_in.joint_q,
             joint_qd_in=state_in.joint_qd,
@@ -126,26 +138,6 @@ class SolverChain:
             body_q=state_out.body_q,
             body_qd=state_out.body_qd,
         )
-
-    def eval_qdd(self, state, control, dt: float = 0.0) -> wp.array:
-        """The joint accelerations [rad/s^2] at ``state`` (drive terms implicit over ``dt``; 0 = plain forward
-        dynamics), in :attr:`qdd` [J]. For tests and analysis; :meth:`step` does not need it."""
-        launch_eval_chain_qdd(
-            model=self.model,
-            chain_start=self.chain_start,
-            scratch=self.scratch,
-            dt=dt,
-            scheme=SCHEMES[self.integrator],
-            joint_q=state.joint_q,
-            joint_qd=state.joint_qd,
-            joint_target_q=control.joint_target_q,
-            joint_target_qd=control.joint_target_qd,
-            joint_f=control.joint_f,
-            body_q=state.body_q,
-            body_qd=state.body_qd,
-            qdd=self.qdd,
-        )
-        return self.qdd
 
     def notify_model_changed(self, flags: int = 0) -> None:
         """Model arrays are read at every step; nothing is cached to refresh."""
