@@ -176,15 +176,14 @@ class Sim:
             )
         if self.solver_name == "chain":  # in place, every substep inside one kernel
             self.solver.step(self.state_0, self.state_0, self.control, None, self.spec.control_dt)
-            self._update_fold_frames()
-            return
-        for _ in range(self.substeps):
-            self.state_0.clear_forces()
-            self.solver.step(self.state_0, self.state_1, self.control, None, self.sim_dt)
-            self.state_0, self.state_1 = self.state_1, self.state_0
-        if self.substeps % 2:  # keep the bound views on the current state
-            self.state_1.assign(self.state_0)
-            self.state_0, self.state_1 = self.state_1, self.state_0
+        else:
+            for _ in range(self.substeps):
+                self.state_0.clear_forces()
+                self.solver.step(self.state_0, self.state_1, self.control, None, self.sim_dt)
+                self.state_0, self.state_1 = self.state_1, self.state_0
+            if self.substeps % 2:  # keep the bound views on the current state
+                self.state_1.assign(self.state_0)
+                self.state_0, self.state_1 = self.state_1, self.state_0
         self._update_fold_frames()
 
     def step(self, command: torch.Tensor | None = None) -> None:
