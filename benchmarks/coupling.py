@@ -19,20 +19,25 @@ import json
 import numpy as np
 
 
-def mass_matrix(spec, q: np.ndarray) -> np.ndarray:
-    """M(q) [D, D] of ``spec`` (one world), from the chain solver's accelerations under unit joint torques."""
+def mass_matrix_of(spec):
+    """A function q [D] -> M(q) [D, D] of ``spec`` (one world), from the chain solver's accelerations under unit
+    joint torques; the model (one world per unit torque) is built once."""
     from modsnake_warp.builder import build_model
     from modsnake_warp.physics import SolverChain
 
-    model = build_model(spec.replace(gravity=False), spec.dof, "cpu")  # one world per unit torque
+    model = build_model(spec.replace(gravity=False), spec.dof, "cpu")
     model.joint_target_ke.zero_()
     model.joint_target_kd.zero_()
     solver = SolverChain(model, substeps=1)
     state, control = model.state(), model.control()
-    state.joint_q.assign(np.tile(q, spec.dof).astype(np.float32))
     control.joint_f.assign(np.eye(spec.dof, dtype=np.float32).reshape(-1))
-    minv = solver.eval_qdd(state, control, 0.0).numpy().astype(np.float64).reshape(spec.dof, spec.dof)
-    return np.linalg.inv(minv.T)
+
+    def mass_matrix(q: np.ndarray) -> np.ndarray:
+        state.joint_q.assign(np.tile(q, spec.dof).astype(np.float32))
+        minv = solver.eval_qdd(state, control, 0.0).numpy().astype(np.float64).reshape(spec.dof, spec.dof)
+        return np.linalg.inv(minv.T)
+
+    return mass_matrix
 
 
 def coupling(spec, poses: int, seed: int = 0) -> dict:
@@ -41,10 +46,11 @@ def coupling(spec, poses: int, seed: int = 0) -> dict:
     shares, arm_shares = [], []
     arm = np.array([g[2] for g in spec.joint_gains()])
     arm_fold = np.array([g[2] for g in spec.fold().joint_gains()])
+    snake_M, fold_M = mass_matrix_of(spec), mass_matrix_of(spec.fold())
     for _ in range(poses):
         q = rng.uniform(spec.target_low, spec.target_high, spec.dof)
-        M = mass_matrix(spec, q)
-        Mf = mass_matrix(spec.fold(), q[:k])
+        M = snake_M(q)
+        Mf = fold_M(q[:k])
         d, df = np.diag(M)[:k], np.diag(Mf)[:k]
         shares.append(((d - arm[:k]) - (df - arm_fold)) / d)  # links beyond fold 0, over all joint j moves
         arm_shares.append(arm[:k] / d)

@@ -14,23 +14,13 @@ import argparse
 import json
 import os
 
-import torch
-
 
 def sim_rate(spec, worlds: int, device: str, seconds: float) -> float:
-    from modsnake_warp.bench.timing import device_sync, rate
-    from modsnake_warp.sim import Sim
+    """Control steps/s of the raw Sim holding random targets: `modsnake bench`'s sim point."""
+    from modsnake_warp.bench.envs import env_rate, make_bench_env
+    from modsnake_warp.bench.timing import device_sync
 
-    sim = Sim(spec, worlds, device)
-    g = torch.Generator().manual_seed(0)
-    u = torch.rand(worlds, spec.dof, generator=g)
-    sim.command.copy_((spec.target_low + (spec.target_high - spec.target_low) * u).to(sim.command))
-
-    def run(count):
-        for _ in range(count):
-            sim.step()
-
-    return worlds * rate(run, seconds, device_sync(device))
+    return env_rate(make_bench_env("sim", spec, worlds, device), seconds, device_sync(device))
 
 
 def main():
