@@ -77,7 +77,7 @@ def main():
 
     rows = []
     for n in args.folds:
-        for spec in (SnakeSpec(n=n), SnakeSpec(n=n, gain_profile="servo", armature=args.servo_armature)):
+        for spec in (SnakeSpec.variant("inertia_armature", n=n), SnakeSpec(n=n, armature=args.servo_armature)):
             r = coupling(spec, args.poses)
             rows.append(r)
             print(json.dumps(r), flush=True)

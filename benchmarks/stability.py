@@ -50,7 +50,7 @@ def main():
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--armature", type=float, nargs="+", default=[0.005, 0.01, 0.02])
     p.add_argument("--kd", type=float, nargs="+", default=[4.0, 8.0, 16.0])
-    p.add_argument("--profiles", nargs="+", default=["inertia", "uniform"])
+    p.add_argument("--profiles", nargs="+", default=["inertia_armature", "uniform"])
     p.add_argument("--worlds", type=int, default=8)
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--max-substeps", type=int, default=24)

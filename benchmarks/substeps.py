@@ -47,8 +47,8 @@ def main():
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--hold", type=int, default=25, help="control steps per random target (default 25 = 0.5 s)")
     p.add_argument("--folds", type=int, default=2, help="n of the snake (default 2)")
-    p.add_argument("--gain-profile", default="inertia", help="SnakeSpec.gain_profile (default inertia)")
-    p.add_argument("--armature", type=float, default=0.01, help="SnakeSpec.armature (default 0.01)")
+    p.add_argument("--gain-profile", default="servo", help="SnakeSpec.gain_profile (default servo)")
+    p.add_argument("--armature", type=float, default=0.05, help="SnakeSpec.armature (default 0.05)")
     args = p.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     torch.set_num_threads(1)

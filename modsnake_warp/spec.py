@@ -16,7 +16,16 @@ from . import validate as v
 from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
-GAIN_PROFILES = ("uniform", "inertia", "servo")
+GAIN_PROFILES = ("uniform", "inertia_armature", "servo")
+#: Old names of gain profiles, read as today's (policy directories saved before the rename load unchanged).
+GAIN_PROFILE_ALIASES = {"inertia": "inertia_armature"}
+#: Named snakes: SnakeSpec overrides. "servo" is the default (geared-servo armature, the folds feel each other);
+#: "inertia_armature" is the snake of the project's first results (armature scaled with the gains, 17.6 kg m^2
+#: at the base of a 2x6 snake: the folds hardly feel each other).
+SNAKE_VARIANTS = {
+    "servo": {},
+    "inertia_armature": {"gain_profile": "inertia_armature", "armature": 0.01},
+}
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
 # The chain solver with servo armature: the folds' coupled fast modes need shorter steps from 3 folds on
@@ -71,11 +80,13 @@ class SnakeSpec:
     target_margin: float = 0.05  # targets are clipped this far inside the limits (drives chatter past them) [rad]
     max_target_rate: float = 10.0  # drive targets slew at most this fast; big jumps whip the chain to NaN [rad/s]
     target_ke: float = 200.0  # PD position gain [N m / rad]
-    gain_profile: str = "inertia"  # "uniform": target_ke/kd everywhere; "inertia" / "servo": see joint_gains()
+    gain_profile: str = "servo"  # "servo" (same armature everywhere, gains scaled by load) | "inertia_armature" |
+    #                              "uniform" (target_ke/kd everywhere): see joint_gains()
     target_kd: float = 8.0  # PD velocity gain (4 leaves the base joint ringing past 2 s) [N m s / rad]
     limit_ke: float = 1000.0  # joint-limit spring; Newton's 1e4 is unstable at dt 2 ms on the tip link [N m / rad]
     limit_kd: float = 10.0  # joint-limit damper [N m s / rad]
-    armature: float = 0.01  # joint armature; Featherstone needs > 0 for a stable tip link [kg m^2]
+    armature: float = 0.05  # joint armature: a geared servo's reflected rotor inertia (real ones: <= 0.1); the
+    #                         "inertia_armature" profile scales it with the gains; Featherstone needs > 0 [kg m^2]
     base_pose: tuple[float, ...] = field(default_factory=_upright)  # mount (px, py, pz, qx, qy, qz, qw) [m, -]
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
@@ -85,6 +96,7 @@ class SnakeSpec:
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 
     def __post_init__(self):
+        self.gain_profile = GAIN_PROFILE_ALIASES.get(self.gain_profile, self.gain_profile)
         self.axis_pattern = tuple(self.axis_pattern)
         self.base_pose = tuple(self.base_pose)
         self.base_pose = tuple(float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in self.base_pose)
@@ -204,7 +216,7 @@ class SnakeSpec:
         return sum(own + m * ((link - joint) * L + 0.5 * L) ** 2 for link in range(joint, self.dof))
 
     def joint_scales(self) -> list[float]:
-        """Per-joint factor on the gains: 1 everywhere for "uniform"; for "inertia" the joint's carried inertia
+        """Per-joint factor on the gains: 1 everywhere for "uniform"; for "inertia_armature" the joint's carried inertia
         over the last joint's; for "servo" the same with the armature added to both (roll joints: 1)."""
         if self.gain_profile == "uniform":
             return [1.0] * self.dof
@@ -216,7 +228,7 @@ class SnakeSpec:
     def joint_gains(self) -> list[tuple[float, float, float]]:
         """(ke, kd, armature) of every joint of the snake.
 
-        "uniform": ``(target_ke, target_kd, armature)`` everywhere. "inertia": all three scaled by
+        "uniform": ``(target_ke, target_kd, armature)`` everywhere. "inertia_armature": all three scaled by
         :meth:`joint_scales`, so every joint is a scaled copy of the last one: the same bandwidth and damping
         whether it moves one link or the rest of the snake (bigger drives, with bigger rotors, near the base).
         A fold policy trained standalone then finds the same joint response on every fold of the snake
@@ -279,6 +291,14 @@ class SnakeSpec:
     def fold(self) -> "SnakeSpec":
         """The spec of one standalone grounded fold (n = 1) with the same geometry."""
         return self.replace(n=1)
+
+    @classmethod
+    def variant(cls, name: str, **changes) -> "SnakeSpec":
+        """The named snake of :data:`SNAKE_VARIANTS` (``"servo"``, the default, or ``"inertia_armature"``) with
+        further fields changed."""
+        if name not in SNAKE_VARIANTS:
+            raise SpecError(f"snake variant: got {name!r}, allowed: {tuple(SNAKE_VARIANTS)}")
+        return cls(**{**SNAKE_VARIANTS[name], **changes})
 
     def replace(self, **changes) -> "SnakeSpec":
         """A validated copy with some fields changed."""

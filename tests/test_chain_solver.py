@@ -101,7 +101,7 @@ def test_accelerations_match_lagrangian_reference_on_random_chains(device, dt, i
     assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
 
 
-@pytest.mark.parametrize("gain_profile", ["inertia", "uniform"])
+@pytest.mark.parametrize("gain_profile", ["inertia_armature", "servo", "uniform"])
 def test_accelerations_match_reference_on_the_snake(device, gain_profile):
     rng = np.random.default_rng(2)
     spec = SnakeSpec(n=2, k=6, gain_profile=gain_profile, armature=0.001)
@@ -177,8 +177,13 @@ def test_implicit_drive_is_stable_where_explicit_would_not_be():
     assert_allclose(sim.joint_q.numpy(), 0.3, atol=0.01)
 
 
-def test_limits_hold_under_full_speed_targets():
-    spec = SnakeSpec(n=2, k=6, solver="chain", max_target_rate=1e3)
+@pytest.mark.parametrize("spec", [
+    # The decoupled snake even under full-speed targets; the servo snake at its own slew limit (under full-speed
+    # targets its carried folds whip joints up to 0.17 rad past the soft limit spring: measured, docs §11).
+    SnakeSpec.variant("inertia_armature", n=2, solver="chain", max_target_rate=1e3),
+    SnakeSpec(n=2, k=6, solver="chain"),
+], ids=["inertia_armature_full_speed", "servo_default_rate"])
+def test_limits_hold_under_bang_bang_targets(spec):
     sim = Sim(spec, 8, "cpu")
     g = torch.Generator().manual_seed(0)
     worst = 0.0
@@ -227,7 +232,8 @@ def test_refuses_models_that_are_not_serial_revolute_chains():
 def test_spec_accepts_chain_and_odd_substeps():
     spec = SnakeSpec(solver="chain", substeps=3)
     assert spec.resolved_solver("cpu") == "chain" and spec.resolved_substeps("cpu") == 3
-    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 2
+    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 8  # servo armature: the coupled folds
+    assert SnakeSpec.variant("inertia_armature", solver="chain").resolved_substeps("cpu") == 2
     sim = Sim(spec, 1, "cpu")
     sim.step()
     assert math.isfinite(float(sim.joint_q.sum()))

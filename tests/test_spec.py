@@ -9,14 +9,14 @@ def test_defaults():
     s = SnakeSpec()
     assert (s.n, s.k, s.dof) == (2, 6, 12)
     assert s.link_length == 0.1 and s.limit_lower == -1.5 and s.limit_upper == 1.5
-    assert s.armature == 0.01 and s.control_hz == 50.0
+    assert s.armature == 0.05 and s.gain_profile == "servo" and s.control_hz == 50.0
     assert s.resolved_solver("cpu") == "chain" and s.resolved_solver("cuda:0") == "chain"
     assert s.replace(solver="featherstone").resolved_solver("cpu") == "featherstone"
-    assert s.resolved_substeps("cpu") == 2 and s.resolved_substeps("cuda:0") == 2
+    assert s.resolved_substeps("cpu") == 8 and s.resolved_substeps("cuda:0") == 8  # coupled folds: short steps
     assert s.replace(solver="featherstone").resolved_substeps("cpu") == 10
     assert s.replace(solver="mujoco").resolved_substeps("cuda:0") == 4
-    assert s.replace(gain_profile="servo").resolved_substeps("cpu") == 8  # coupled folds need shorter steps
-    assert s.replace(gain_profile="servo", substeps=4).resolved_substeps("cpu") == 4
+    assert s.replace(gain_profile="inertia_armature").resolved_substeps("cpu") == 2
+    assert s.replace(substeps=4).resolved_substeps("cpu") == 4
     assert [s.axis_of(j) for j in range(6)] == ["z", "y", "z", "y", "z", "y"]
 
 
@@ -41,7 +41,7 @@ def test_defaults():
         ({"target_ke": 0.0}, "target_ke", "> 0"),
         ({"target_kd": -1.0}, "target_kd", ">= 0"),
         ({"armature": -0.01}, "armature", ">= 0"),
-        ({"gain_profile": "linear"}, "gain_profile", "'inertia'"),
+        ({"gain_profile": "linear"}, "gain_profile", "'inertia_armature'"),
         ({"base_pose": (0, 0, 0)}, "base_pose", "7 finite floats"),
         ({"base_pose": (0, 0, 0, 0, 0, 0, 2)}, "base_pose", "quaternion norm"),
         ({"gravity": "yes"}, "gravity", "True or False"),
@@ -82,10 +82,20 @@ def test_fold_spec_keeps_geometry():
     assert (s.n, s.k, s.link_length) == (1, 5, 0.07)
 
 
+def test_snake_variants():
+    old = SnakeSpec.variant("inertia_armature")
+    assert (old.gain_profile, old.armature) == ("inertia_armature", 0.01)  # the first results' snake
+    assert SnakeSpec.variant("servo") == SnakeSpec()
+    assert SnakeSpec.variant("inertia_armature", n=3).n == 3
+    assert SnakeSpec(gain_profile="inertia") == old.replace(armature=0.05)  # the old name still loads
+    with pytest.raises(SpecError, match="snake variant: got 'flywheel', allowed"):
+        SnakeSpec.variant("flywheel")
+
+
 def test_inertia_gain_profile_scales_with_carried_inertia():
     from reference import link_mass
 
-    s = SnakeSpec()
+    s = SnakeSpec.variant("inertia_armature")
     m, L = link_mass(s), s.link_length
     # Independent: every link beyond the joint as a point mass at its centre plus a rod of length L (the
     # capsule's own inertia differs from a rod's by terms of order r^2, below 2 % here).
@@ -100,7 +110,7 @@ def test_inertia_gain_profile_scales_with_carried_inertia():
     assert (ke, kd, arm) == (200.0 * scales[0], 8.0 * scales[0], 0.01 * scales[0])
     # A fold's joints scale as the snake's last fold: what makes the standalone policy see the same joints.
     assert s.fold().joint_scales() == scales[6:]
-    assert SnakeSpec(gain_profile="uniform").joint_gains() == [(200.0, 8.0, 0.01)] * 12
+    assert SnakeSpec(gain_profile="uniform").joint_gains() == [(200.0, 8.0, 0.05)] * 12
 
 
 def test_servo_gain_profile_keeps_the_armature_and_scales_the_gains_by_inertia_plus_armature():
