@@ -43,7 +43,7 @@ def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
         assert os.path.isfile(os.path.join(global_dir, name)), name
     m = json.load(open(os.path.join(global_dir, "metrics.json")))
     # Env steps are simulator control steps: worlds x steps per env x decimation per iteration.
-    assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 16 * 5 and m["local_env_steps"] == 2 * 16 * 24
+    assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 16 * 1 and m["local_env_steps"] == 2 * 16 * 24
     capsys.readouterr()
     assert main(["eval", "--policy", global_dir, "--episodes", "6", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)

@@ -3,7 +3,9 @@
 from .runner import ppo_runner
 
 PRESET = {
-    "num_envs": 256,  # parallel worlds (each an n-fold snake)
+    # Parallel worlds (each an n-fold snake). 1024 since theta acts every control step (reuse.decimation 1):
+    # the same physics per iteration as 256 worlds x 5 control steps, and 4x the samples per PPO update.
+    "num_envs": 1024,
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
     "iterations": 300,  # PPO iterations
     "seed": 0,

@@ -100,7 +100,8 @@ class ReuseConfig:
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
     residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
-    decimation: int = 5  # control steps per global action [-]
+    decimation: int = 1  # control steps per global action; measured on the servo snake (validation, H200, 4096
+    #                      worlds, 100 iterations of 3x6): 70 % at 1 against 45 % at 5, 98 % / 93 % on 2x6 [-]
     w_local: float = 0.1  # weight of the folds' summed local reach terms (the paper's eq. 8) [-]
 
     def __post_init__(self):

@@ -1,0 +1,76 @@
+"""Where the frozen fold policy fails on the n-fold snake with theta = 0: each fold's own sub-goal, and motion.
+
+    python benchmarks/fold_settling.py --local DIR [--folds 3] [--episode-s 2] [--local-gain 1.0]
+                                       [--episodes 300] [--goals validation|held-out|SEED]
+
+At the end of theta = 0 episodes (the sub-goal anchors alone) prints per fold: the share of episodes whose fold
+tip is within the success threshold of its own sub-goal, the median largest joint rate of the fold, and how many
+episodes miss the global goal while the last fold still moves (a fold that settles short of its sub-goal and
+one that never settles are different failures). ``--local-gain`` scales every fold's local action (theta's gain
+entry), to see whether slower local policies settle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/design_goals.py, when run as a script
+from design_goals import goal_seed  # noqa: E402
+
+MOVING = 0.1  # a fold "still moves" when its largest joint rate exceeds this [rad/s]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The script's flags (a function so tests can check its defaults)."""
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    p.add_argument("--local", required=True, help="a local policy directory")
+    p.add_argument("--folds", type=int, default=3)
+    p.add_argument("--episode-s", type=float, default=2.0, help="episode length [s] (default 2, the task's)")
+    p.add_argument("--local-gain", type=float, default=1.0, help="factor on every fold's local action (default 1)")
+    p.add_argument("--episodes", type=int, default=300)
+    p.add_argument("--goals", default="validation",
+                   help="validation (default), held-out (final numbers only) or an integer seed of another goal set")
+    return p
+
+
+def main():
+    args = build_parser().parse_args()
+    import torch
+
+    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
+    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.runtime import setup_runtime
+
+    setup_runtime("cpu")
+    seed = int(args.goals) if args.goals.lstrip("-").isdigit() else goal_seed(args.goals)
+    local = load_policy_dir(args.local)
+    n = args.folds
+    # theta = [sub-goal offset (3), gain (1)] per fold; gain = 1 + theta_gain, so theta_gain = local_gain - 1.
+    reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0)
+    env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=args.episode_s), reuse=reuse,
+                   num_envs=args.episodes, seed=seed)
+    theta = torch.zeros(env.num_envs, n, reuse.theta_per_fold(local.spec.k))
+    theta[:, :, 3] = args.local_gain - 1.0
+    theta = theta.view(env.num_envs, -1)
+    for _ in range(env.max_episode_length - 1):  # the last step would reset the episode: read the state before it
+        env.step(theta)
+    thr = env.cfg.success_threshold
+    sub_ok = (env.sub_dist < thr).float().mean(0)  # [n]
+    rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
+    miss = env.dist > thr
+    print(json.dumps({
+        "folds": n, "episode_s": args.episode_s, "local_gain": args.local_gain, "episodes": args.episodes,
+        "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
+        "success_rate": float(1.0 - miss.float().mean()),
+        "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],
+        "median_largest_joint_rate_rad_s": [round(float(x), 4) for x in rate.median(0).values],
+        "miss_while_last_fold_moves": float((miss & (rate[:, -1] > MOVING)).float().mean()),
+        "median_last_fold_rate_of_misses_rad_s": float(rate[miss, -1].median()) if miss.any() else None,
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()
