@@ -183,6 +183,8 @@ def main(argv=None) -> None:
     p.add_argument("--solvers", nargs="+", choices=["featherstone", "mujoco"], default=["featherstone", "mujoco"])
     p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement (default 3)")
     p.add_argument("--json", metavar="FILE", help="write raw numbers and metadata to FILE")
+    # The snake of the documented table (docs §1); Featherstone goes NaN on the servo snake of 2+ folds.
+    p.add_argument("--snake", choices=["inertia_armature", "servo"], default="inertia_armature")
     p.add_argument("--markdown", action="store_true", help="print the table as markdown")
     args = p.parse_args(argv)
 
@@ -194,7 +196,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     wp.config.quiet = True  # Warp < 1.19; ignored by 1.19, where log_level replaces it
     wp.config.log_level = getattr(wp, "LOG_WARNING", 30)
-    spec = SnakeSpec()
+    spec = SnakeSpec.variant(args.snake)
     rows = []
     for worlds in args.worlds:
         targets = random_targets(spec, worlds)

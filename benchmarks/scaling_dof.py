@@ -29,6 +29,8 @@ def main():
     p.add_argument("--worlds", type=int, default=1024)
     p.add_argument("--solvers", nargs="+", default=["chain", "featherstone", "mujoco"])
     p.add_argument("--device", default="cpu")
+    # The snake of the documented table (docs §9); Featherstone goes NaN on the servo snake of 2+ folds.
+    p.add_argument("--snake", choices=["inertia_armature", "servo"], default="inertia_armature")
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--out", default=None)
     p.add_argument("--plot", default=None)
@@ -41,7 +43,7 @@ def main():
 
     res = {"meta": metadata(args.device), "worlds": args.worlds, "unit": "control steps / s (all worlds)", "rows": []}
     for n in args.folds:
-        spec = SnakeSpec(n=n)
+        spec = SnakeSpec.variant(args.snake, n=n)
         row = {"n": n, "dof": spec.dof}
         for solver in args.solvers:
             row[solver] = sim_rate(spec.replace(solver=solver), args.worlds, args.device, args.seconds)

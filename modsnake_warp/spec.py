@@ -272,6 +272,15 @@ class SnakeSpec:
         """
         if solver != "featherstone":
             return
+        if self.gain_profile == "servo" and self.n >= 2:
+            # Measured (2026-12-13, 16 worlds, random targets): 2x6 NaN within 3 control steps at 20 substeps,
+            # stable at 40; 3x6 and 4x6 NaN in the first control step even at 80. The folds' coupled fast modes,
+            # not the tip ratios below, break the explicit drive.
+            raise SpecError(
+                "SnakeSpec.solver: 'featherstone' applies the drives explicitly and goes NaN on the servo snake "
+                f"of {self.n} folds (its coupled folds; measured), allowed: 'chain' / 'mujoco' / 'auto' here, or "
+                "Featherstone on gain_profile='inertia_armature' (SnakeSpec.variant('inertia_armature'))"
+            )
         inertia = self.tip_inertia()
         dt = self.control_dt / substeps
         kd_ratio = self.target_kd * dt / inertia

@@ -58,7 +58,8 @@ def test_torch_fold_observations_equal_the_kernels(device):
 
 def test_bench_reports_rates_ratios_and_a_profile_that_adds_up(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    argv = ["bench", "--worlds", "4", "--seconds", "0.05", "--solvers", "featherstone", "--no-training",
+    argv = ["bench", "--worlds", "4", "--seconds", "0.05", "--solvers", "featherstone", "--snake", "inertia_armature",
+            "--no-training",
             "--json", "--out", str(out)]
     assert main(argv) == 0
     res = json.loads(capsys.readouterr().out)

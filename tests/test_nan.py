@@ -11,6 +11,7 @@ from modsnake_warp import SnakeSpec, SpecError
 from modsnake_warp.envs import LocalReachEnv
 from modsnake_warp.kernels.health import launch_flag_diverged_worlds
 from modsnake_warp.kernels.targets import launch_apply_fold_actions
+from modsnake_warp.sim import Sim
 
 
 def reference_actions(raw, command, clip, scale, low, high, delta):
@@ -123,8 +124,14 @@ def test_ppo_loop_stops_on_nan_from_the_env():
 def test_featherstone_refuses_substeps_that_go_nan():
     # Measured (benchmarks/stability.py, docs/benchmarks.md): at the default spec 8 substeps went NaN.
     with pytest.raises(SpecError, match=r"SnakeSpec.substeps: 8 .*allowed: substeps >= 10"):
-        SnakeSpec(substeps=8).check_explicit_stability("featherstone", 8)
-    SnakeSpec().check_explicit_stability("featherstone", 10)
+        SnakeSpec.variant("inertia_armature", substeps=8).check_explicit_stability("featherstone", 8)
+    SnakeSpec.variant("inertia_armature").check_explicit_stability("featherstone", 10)
+    SnakeSpec(n=1).check_explicit_stability("featherstone", 10)  # one servo fold: fine
+
+
+def test_featherstone_refuses_the_servo_snake_of_several_folds():
+    with pytest.raises(SpecError, match="SnakeSpec.solver: 'featherstone' applies the drives explicitly and goes NaN"):
+        Sim(SnakeSpec(solver="featherstone"), num_worlds=1)
 
 
 def test_nan_theta_is_zero_not_minus_one(tiny_local_dir):

@@ -20,7 +20,7 @@ step() {
 M="python3 -m modsnake_warp.cli"
 step tests 300 python3 -m pytest -q -p no:cacheprovider -k cuda "$REPO/tests"
 step bench 720 $M bench --device cuda:0 --worlds 4096 16384 65536 --envs sim local reuse flat \
-  --solvers chain mujoco featherstone --seconds 2 --out "$R/bench_gpu.json"
+  --solvers chain mujoco --seconds 2 --out "$R/bench_gpu.json"
 step local 420 $M train local --device cuda:0 --num-envs 4096 --iterations 60 --set eval_every=10 --out "$R/local4096"
 step global 420 $M train global --local "$R/local4096" --device cuda:0 --num-envs 4096 --iterations 60 \
   --set eval_every=10 --out "$R/global4096"

@@ -6,6 +6,7 @@ import json
 import sys
 
 from ..runtime import positive_int, setup_runtime
+from ..spec import SNAKE_VARIANTS
 from ..validate import ConfigError
 from .envs import ENV_KINDS
 
@@ -14,7 +15,7 @@ SOLVERS = ("featherstone", "mujoco", "chain")
 
 def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bool, training: bool,
               profile: bool, folds: int = 2, say=lambda *a: None, on_point=lambda res: None,
-              processes=(1,)) -> dict:
+              processes=(1,), snake: str = "servo") -> dict:
     """Measure everything `modsnake bench` reports; returns one JSON-ready dict (``on_point(partial)`` is
     called after every measurement, so a long run that is cut off keeps what it measured)."""
     from ..spec import SnakeSpec
@@ -22,7 +23,7 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
     from .timing import device_sync, metadata
 
     sync = device_sync(device)
-    base = SnakeSpec(n=folds)
+    base = SnakeSpec.variant(snake, n=folds)
     out = {"meta": metadata(device), "unit": "env control steps / s (all worlds)", "spec": base.to_dict(),
            "seconds_per_point": seconds, "env": []}
     cpu = device == "cpu"
@@ -110,6 +111,8 @@ def cmd_bench(args) -> int:
     bad = [e for e in args.envs if e not in ENV_KINDS]
     if bad:
         raise ConfigError(f"--envs: got {bad}, allowed: any of {list(ENV_KINDS)}")
+    if args.solvers is None:  # Featherstone's explicit drives go NaN on the servo snake of 2+ folds (measured)
+        args.solvers = [s for s in SOLVERS if not (s == "featherstone" and args.snake == "servo" and args.folds > 1)]
     bad = [s for s in args.solvers if s not in SOLVERS]
     if bad:
         raise ConfigError(f"--solvers: got {bad}, allowed: any of {list(SOLVERS)}")
@@ -128,7 +131,7 @@ def cmd_bench(args) -> int:
             write_json(args.out, partial)
 
     res = run_bench(device, args.worlds, args.solvers, args.envs, args.seconds, not args.no_mujoco,
-                    not args.no_training, not args.no_profile, args.folds, say, on_point, processes)
+                    not args.no_training, not args.no_profile, args.folds, say, on_point, processes, args.snake)
     on_point(res)
     print(json.dumps(res, indent=2) if args.json else format_report(res))
     return 0
@@ -141,7 +144,11 @@ def add_bench_command(sub) -> None:
     b.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     b.add_argument("--worlds", type=positive_int("--worlds"), nargs="+", default=[256, 1024],
                    help="world counts (default 256 1024; on a GPU try 4096 16384 65536)")
-    b.add_argument("--solvers", nargs="+", default=list(SOLVERS), help="any of featherstone, mujoco, chain (default all)")
+    b.add_argument("--solvers", nargs="+", default=None,
+                   help="any of featherstone, mujoco, chain (default: all the snake can run; Featherstone not on the "
+                        "servo snake of 2+ folds)")
+    b.add_argument("--snake", choices=tuple(SNAKE_VARIANTS), default="servo",
+                   help="the snake: servo (default) or inertia_armature (the first results' snake)")
     b.add_argument("--envs", nargs="*", default=list(ENV_KINDS), help=f"any of {' '.join(ENV_KINDS)} (default all)")
     b.add_argument("--folds", type=positive_int("--folds"), default=2, help="n of the snake (default 2)")
     b.add_argument("--processes", type=positive_int("--processes"), nargs="+", default=None,
