@@ -36,24 +36,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main():
-    args = build_parser().parse_args()
+def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1.0, episodes: int = 300,
+                 seed: int) -> dict:
+    """theta = 0 episodes of the fold policy ``local`` (a loaded policy directory) on the n-fold snake of its
+    own dynamics; the figures this script prints (see the module docstring)."""
     import torch
 
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
-    from modsnake_warp.policy_io import load_policy_dir
-    from modsnake_warp.runtime import setup_runtime
 
-    setup_runtime("cpu")
-    seed = int(args.goals) if args.goals.lstrip("-").isdigit() else goal_seed(args.goals)
-    local = load_policy_dir(args.local)
-    n = args.folds
     # theta = [sub-goal offset (3), gain (1)] per fold; gain = 1 + theta_gain, so theta_gain = local_gain - 1.
     reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0)
-    env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=args.episode_s), reuse=reuse,
-                   num_envs=args.episodes, seed=seed)
+    env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=episode_s), reuse=reuse,
+                   num_envs=episodes, seed=seed)
     theta = torch.zeros(env.num_envs, n, reuse.theta_per_fold(local.spec.k))
-    theta[:, :, 3] = args.local_gain - 1.0
+    theta[:, :, 3] = local_gain - 1.0
     theta = theta.view(env.num_envs, -1)
     for _ in range(env.max_episode_length - 1):  # the last step would reset the episode: read the state before it
         env.step(theta)
@@ -61,15 +57,26 @@ def main():
     sub_ok = (env.sub_dist < thr).float().mean(0)  # [n]
     rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
     miss = env.dist > thr
-    print(json.dumps({
-        "folds": n, "episode_s": args.episode_s, "local_gain": args.local_gain, "episodes": args.episodes,
+    return {
+        "folds": n, "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
         "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],
         "median_largest_joint_rate_rad_s": [round(float(x), 4) for x in rate.median(0).values],
         "miss_while_last_fold_moves": float((miss & (rate[:, -1] > MOVING)).float().mean()),
         "median_last_fold_rate_of_misses_rad_s": float(rate[miss, -1].median()) if miss.any() else None,
-    }, indent=2))
+    }
+
+
+def main():
+    args = build_parser().parse_args()
+    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.runtime import setup_runtime
+
+    setup_runtime("cpu")
+    seed = int(args.goals) if args.goals.lstrip("-").isdigit() else goal_seed(args.goals)
+    print(json.dumps(settle_stats(load_policy_dir(args.local), args.folds, episode_s=args.episode_s,
+                                  local_gain=args.local_gain, episodes=args.episodes, seed=seed), indent=2))
 
 
 if __name__ == "__main__":
