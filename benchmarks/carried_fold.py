@@ -9,8 +9,8 @@ swings, and the policy's own motion pushes the compliant carrier back, as on eve
 servo snake. Everything else is the local task: the goal is drawn in the fold's base frame from uniform fold
 angles (with the local preset's near-mount curriculum), observations, actions and rewards are the local env's
 kernels on the policy's fold, PPO is the local preset's (network ``--hidden``). The result is a fold policy
-directory (``modsnake eval`` / ``train global --local`` read it), then the script reports its held-out success
-on the grounded fold and theta = 0 on the 2/3/4-fold servo snake (``benchmarks/fold_settling.py``'s figures,
+directory (``modsnake eval`` / ``train global --local`` read it), then the script reports its validation success
+on the grounded fold (on ``--goals``, validation by default; ``modsnake eval --policy OUT`` gives the held-out figure) and theta = 0 on the 2/3/4-fold servo snake (``benchmarks/fold_settling.py``'s figures,
 validation goals) into OUT/carried_fold.json.
 """
 
@@ -26,6 +26,7 @@ import warp as wp
 from rsl_rl.env import VecEnv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/fold_settling.py, when run as a script
+from design_goals import add_goals_flag, goal_seed  # noqa: E402
 from fold_settling import settle_stats  # noqa: E402
 
 from modsnake_warp.envs import ReachConfig  # noqa: E402
@@ -178,11 +179,12 @@ def main():
     p.add_argument("--switch-s", type=float, default=0.5, help="mean time between carrier target changes [s]")
     p.add_argument("--hidden", type=int, nargs="+", default=[128, 128])
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=300, help="validation goals per theta = 0 figure")
+    p.add_argument("--episodes", type=int, default=300, help="goals per theta = 0 figure")
+    add_goals_flag(p)
     args = p.parse_args()
 
     from modsnake_warp.envs import LocalReachEnv
-    from modsnake_warp.evaluate import HELD_OUT_SEED, VALIDATION_SEED, run_episodes
+    from modsnake_warp.evaluate import run_episodes
     from modsnake_warp.policy_io import load_policy_dir, write_json
     from modsnake_warp.runtime import setup_runtime
     from modsnake_warp.train.ppo import PPOTrainer
@@ -219,8 +221,8 @@ def main():
             return run_episodes(genv, lambda obs: local.policy(obs["policy"]))["success_rate"]
 
     res = {"command": " ".join(sys.argv), "env_steps": args.iterations * args.num_envs * runner["num_steps_per_env"],
-           "grounded_validation": grounded(VALIDATION_SEED), "grounded_held_out": grounded(HELD_OUT_SEED),
-           "theta0": [settle_stats(local, n, episodes=args.episodes, seed=VALIDATION_SEED) for n in (2, 3, 4)]}
+           "goals": args.goals, "grounded_success": grounded(goal_seed(args.goals)),
+           "theta0": [settle_stats(local, n, episodes=args.episodes, seed=goal_seed(args.goals)) for n in (2, 3, 4)]}
     write_json(os.path.join(args.out, "carried_fold.json"), res)
     print(json.dumps(res, indent=1))
 

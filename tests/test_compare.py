@@ -27,6 +27,7 @@ from modsnake_warp.compare import (
     scaling_report,
 )
 from modsnake_warp.curves import Curve
+from modsnake_warp.envs import ReuseConfig
 from modsnake_warp.train.a3c import RunningNorm
 
 
@@ -239,7 +240,7 @@ def test_report_only_refuses_mixed_or_incomplete_directories(tmp_path):
 def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkeypatch):
     """Layer 1's best validated iteration (the exported policy layer 2 reuses) is made iteration 1 of 3: the
     curve's point at the end of layer 1 must be the zero-theta stack with that policy, not with the last one."""
-    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
+    from modsnake_warp.envs import ReachConfig, ReuseEnv
     from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
     from modsnake_warp.policy_io import load_policy_dir
     from modsnake_warp.train import driver as training
@@ -280,7 +281,8 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     assert r2["points"][0]["env_steps"] == 0 and r2["layer1_env_steps"] == 0
     assert r2["points"][0]["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
     assert r2["local_env_steps"] == seam_steps and r2["env_steps"] <= cfg2.budget
-    assert r2["env_steps"] == (cfg2.budget // (16 * 16 * 5)) * 16 * 16 * 5  # the whole budget is layer 2's
+    per_it = 16 * 16 * ReuseConfig().decimation  # quick: 16 worlds x 16 global steps x control steps each
+    assert r2["env_steps"] == (cfg2.budget // per_it) * per_it  # the whole budget is layer 2's
 
 
 def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
