@@ -76,25 +76,14 @@ class CarriedFoldEnv(ReachEpisodes, VecEnv):
         self._action = wp.zeros(W * 2 * k, dtype=float, device=wd)
         self._prev_action = wp.zeros(W * 2 * k, dtype=float, device=wd)
         self._goal = wp.zeros((W, 2), dtype=wp.vec3, device=wd)
-        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
         self._obs = wp.zeros((W * 2, D), dtype=float, device=wd)
         self._tip = wp.zeros((W, 2), dtype=wp.vec3, device=wd)
-        self._dist = wp.zeros((W, 2), dtype=float, device=wd)
-        self._prev_dist = wp.zeros((W, 2), dtype=float, device=wd)
-        self._reward = wp.zeros((W, 2), dtype=float, device=wd)
-        self._terms = wp.zeros((W, 2, len(REWARD_TERMS)), dtype=float, device=wd)
-        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._alloc_episode_buffers(points=2, point=1)  # reach point 1: the policy's fold (the carrier's unused)
         self.raw_action = wp.to_torch(self._raw_action).view(W, 2, k)
         self.action_all = wp.to_torch(self._action).view(W, 2, k)
         self.prev_action_all = wp.to_torch(self._prev_action).view(W, 2, k)
         self.obs = wp.to_torch(self._obs).view(W, 2, D)[:, 1]  # the policy's fold
         self.goal = wp.to_torch(self._goal).view(W, 2, 3)
-        self.dist_all = wp.to_torch(self._dist).view(W, 2)
-        self.dist = self.dist_all[:, 1]
-        self.prev_dist_all = wp.to_torch(self._prev_dist).view(W, 2)
-        self.reward_all = wp.to_torch(self._reward).view(W, 2)
-        self.terms_all = wp.to_torch(self._terms).view(W, 2, len(REWARD_TERMS))
-        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
         self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
 
     def _uniform(self, n: int, k: int, scale: float) -> torch.Tensor:
@@ -132,7 +121,7 @@ class CarriedFoldEnv(ReachEpisodes, VecEnv):
         self.action_all[mask] = 0.0
         self.prev_action_all[mask] = 0.0
         self._observe()
-        self.prev_dist_all[mask] = self.dist_all[mask]
+        self.prev_dist[mask] = self.dist[mask]
         self.episode_length_buf[mask] = 0
 
     def _observe(self) -> None:
@@ -166,8 +155,8 @@ class CarriedFoldEnv(ReachEpisodes, VecEnv):
             prev_dist=self._prev_dist, prev_action=self._prev_action, reward=self._reward, terms=self._terms,
             device=self.sim.device,
         )
-        log = {f"/reward/{name}": self.terms_all[:, 1, i].mean() for i, name in enumerate(REWARD_TERMS)}
-        return self._finish_step(self.reward_all[:, 1].clone(), log)
+        log = {f"/reward/{name}": self.terms[:, i].mean() for i, name in enumerate(REWARD_TERMS)}
+        return self._finish_step(self.reward.clone(), log)
 
 
 def main():

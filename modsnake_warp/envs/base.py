@@ -7,7 +7,7 @@ import warp as wp
 from rsl_rl.env import VecEnv
 
 from ..kernels.observations import global_obs_dim, launch_compute_global_observations
-from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
+from ..kernels.rewards import launch_compute_reach_rewards
 from ..sim import Sim
 from ..spec import SnakeSpec
 from .config import ReachConfig
@@ -39,22 +39,10 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         self._action = wp.zeros(W * D, dtype=float, device=wd)
         self._prev_action = wp.zeros_like(self._action)
         self._goal_mount = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
-        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
         self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
-        self._dist = wp.zeros((W, 1), dtype=float, device=wd)
-        self._prev_dist = wp.zeros((W, 1), dtype=float, device=wd)
-        self._reward = wp.zeros((W, 1), dtype=float, device=wd)
-        self._terms = wp.zeros((W, 1, len(REWARD_TERMS)), dtype=float, device=wd)
-        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
-        self._done = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._alloc_episode_buffers()
         self.obs = wp.to_torch(self._obs)
         self.policy_action = wp.to_torch(self._policy_action).view(W, n * action_per_fold)
-        self.dist = wp.to_torch(self._dist).view(W)
-        self.prev_dist = wp.to_torch(self._prev_dist).view(W)
-        self.reward = wp.to_torch(self._reward).view(W)
-        self.terms = wp.to_torch(self._terms).view(W, len(REWARD_TERMS))
-        self.done_flags = wp.to_torch(self._done)
-        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.device)
 
     def goal_in_mount(self) -> torch.Tensor:
         """Global goals in the mount (fold 0's base) frame [num_envs, 3]."""

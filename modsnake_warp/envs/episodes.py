@@ -10,6 +10,7 @@ from tensordict import TensorDict
 
 from ..kernels.health import launch_flag_diverged_worlds
 from ..kernels.resets import launch_reset_reach_episodes
+from ..kernels.rewards import REWARD_TERMS
 from .config import ReachConfig
 
 if TYPE_CHECKING:
@@ -67,6 +68,28 @@ class ReachEpisodes:
 
     def _reset(self, mask: torch.Tensor) -> None:
         raise NotImplementedError
+
+    def _alloc_episode_buffers(self, points: int = 1, point: int = 0) -> None:
+        """The buffers every reach env holds, after ``self.sim`` and ``self.num_envs``: per world and reach point
+        the distance, previous distance, reward and reward terms (Warp [W, points], the reward kernel's layout),
+        the episode counter, done flags and world goal [W], and ``episode_length_buf``. The torch views
+        ``dist``, ``prev_dist``, ``reward`` [W] and ``terms`` [W, terms] are those of reach point ``point``, the
+        one the task judges."""
+        W, wd = self.num_envs, self.sim.device
+        self._dist = wp.zeros((W, points), dtype=float, device=wd)
+        self._prev_dist = wp.zeros((W, points), dtype=float, device=wd)
+        self._reward = wp.zeros((W, points), dtype=float, device=wd)
+        self._terms = wp.zeros((W, points, len(REWARD_TERMS)), dtype=float, device=wd)
+        self._episode = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._done = wp.zeros(W, dtype=wp.int32, device=wd)
+        self._goal_world = wp.zeros(W, dtype=wp.vec3, device=wd)
+        # Zero-copy torch views, bound once.
+        self.dist = wp.to_torch(self._dist)[:, point]
+        self.prev_dist = wp.to_torch(self._prev_dist)[:, point]
+        self.reward = wp.to_torch(self._reward)[:, point]
+        self.terms = wp.to_torch(self._terms)[:, point]
+        self.done_flags = wp.to_torch(self._done)
+        self.episode_length_buf = torch.zeros(W, dtype=torch.long, device=self.sim.joint_q.device)
 
     def get_observations(self) -> TensorDict:
         """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
