@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from .spec import SnakeSpec
-from .validate import ConfigError
+from .validate import ConfigError, out_file
 
 if TYPE_CHECKING:
     from mpl_toolkits.mplot3d import Axes3D
@@ -51,16 +51,10 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def check_render_out(out: str) -> str:
-    """Refuse an output path with another extension or in a missing folder (before anything is simulated);
-    MP4 also needs imageio-ffmpeg. Returns the absolute path."""
-    if not isinstance(out, str) or not out:
-        raise ConfigError(f"--out: got {out!r}, allowed: a file path ending in {' / '.join(RENDER_EXTENSIONS)}")
-    ext = os.path.splitext(out)[1].lower()
-    if ext not in RENDER_EXTENSIONS:
-        raise ConfigError(f"--out: extension {ext or '(none)'!r} of {out}, allowed: {' / '.join(RENDER_EXTENSIONS)}")
-    path = os.path.abspath(out)
-    if not os.path.isdir(os.path.dirname(path)):
-        raise ConfigError(f"--out: folder {os.path.dirname(path)} does not exist, allowed: a path in an existing folder")
+    """Refuse an output path with another extension or outside an existing, writable folder (before anything is
+    simulated); MP4 also needs imageio-ffmpeg. Returns the absolute path."""
+    path = out_file("--out", out, RENDER_EXTENSIONS)
+    ext = os.path.splitext(path)[1].lower()
     if ext == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401  # pyright: ignore[reportMissingImports]  (optional extra mp4)

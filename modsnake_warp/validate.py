@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 
 class ConfigError(ValueError):
@@ -79,3 +80,23 @@ def from_dict(cls, d: dict, where: str):
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {unknown}, allowed: {sorted(known)}")
     return cls(**d)
+
+
+def out_file(flag: str, out, extensions) -> str:
+    """Refuse an output path that has none of ``extensions`` or whose folder is missing or unwritable, or that is
+    a directory. Returns the absolute path. Raises :class:`ConfigError` naming ``flag``."""
+    ends = " / ".join(extensions)
+    if not isinstance(out, str) or not out:
+        raise ConfigError(f"{flag}: got {out!r}, allowed: a file path ending in {ends}")
+    ext = os.path.splitext(out)[1].lower()
+    if ext not in extensions:
+        raise ConfigError(f"{flag}: extension {ext or '(none)'!r} of {out}, allowed: {ends}")
+    path = os.path.abspath(out)
+    folder = os.path.dirname(path)
+    if not os.path.isdir(folder):
+        raise ConfigError(f"{flag}: folder {folder} does not exist, allowed: a path in an existing, writable folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag}: folder {folder} is not writable, allowed: a path in an existing, writable folder")
+    if os.path.isdir(path):
+        raise ConfigError(f"{flag}: {out} is a directory, allowed: a file path ending in {ends}")
+    return path

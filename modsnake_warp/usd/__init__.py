@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 
-from ..validate import ConfigError
+from ..validate import ConfigError, out_file
 
 #: Extensions a written USD file may have (text, crate, or let USD choose crate).
 USD_EXTENSIONS = (".usda", ".usdc", ".usd")
@@ -28,24 +28,11 @@ DEFAULT_ASSET = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.
 
 
 def check_out_path(flag: str, out: str) -> str:
-    """Refuse an output path that has the wrong extension or whose folder is missing or unwritable.
+    """Refuse an output path that is not a USD file (:data:`USD_EXTENSIONS`) in an existing, writable folder.
 
     Returns the absolute path. Raises :class:`~modsnake_warp.validate.ConfigError` naming ``flag``.
     """
-    if not isinstance(out, str) or not out:
-        raise ConfigError(f"{flag}: got {out!r}, allowed: a file path ending in {' / '.join(USD_EXTENSIONS)}")
-    ext = os.path.splitext(out)[1].lower()
-    if ext not in USD_EXTENSIONS:
-        raise ConfigError(f"{flag}: extension {ext or '(none)'!r} of {out}, allowed: {' / '.join(USD_EXTENSIONS)}")
-    path = os.path.abspath(out)
-    folder = os.path.dirname(path)
-    if not os.path.isdir(folder):
-        raise ConfigError(f"{flag}: folder {folder} does not exist, allowed: a path in an existing, writable folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag}: folder {folder} is not writable, allowed: a path in an existing, writable folder")
-    if os.path.isdir(path):
-        raise ConfigError(f"{flag}: {out} is a directory, allowed: a file path ending in {' / '.join(USD_EXTENSIONS)}")
-    return path
+    return out_file(flag, out, USD_EXTENSIONS)
 
 
 def _one_line(e: Exception) -> str:
