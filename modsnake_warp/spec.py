@@ -256,6 +256,14 @@ class SnakeSpec:
         smallest = roll if "x" in self.axis_pattern else bend
         return self.armature + smallest
 
+    @property
+    def featherstone_diverges(self) -> bool:
+        """Whether Newton's Featherstone (explicit drives) goes NaN on this snake at any practical substep count:
+        the servo profile on 2+ folds. Measured (2026-12-13, 16 worlds, random targets): 2x6 NaN within 3
+        control steps at 20 substeps, stable at 40; 3x6 and 4x6 NaN in the first control step even at 80. The
+        folds' coupled fast modes, not the tip ratios of :meth:`check_explicit_stability`, break the drive."""
+        return self.gain_profile == "servo" and self.n >= 2
+
     def check_explicit_stability(self, solver: str, substeps: int) -> None:
         """Featherstone applies the PD drive and the joint-limit spring explicitly: raise :class:`SpecError`
         where it would blow up.
@@ -272,10 +280,7 @@ class SnakeSpec:
         """
         if solver != "featherstone":
             return
-        if self.gain_profile == "servo" and self.n >= 2:
-            # Measured (2026-12-13, 16 worlds, random targets): 2x6 NaN within 3 control steps at 20 substeps,
-            # stable at 40; 3x6 and 4x6 NaN in the first control step even at 80. The folds' coupled fast modes,
-            # not the tip ratios below, break the explicit drive.
+        if self.featherstone_diverges:
             raise SpecError(
                 "SnakeSpec.solver: 'featherstone' applies the drives explicitly and goes NaN on the servo snake "
                 f"of {self.n} folds (its coupled folds; measured), allowed: 'chain' / 'mujoco' / 'auto' here, or "

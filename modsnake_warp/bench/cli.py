@@ -6,7 +6,7 @@ import json
 import sys
 
 from ..runtime import positive_int, setup_runtime
-from ..spec import SNAKE_VARIANTS
+from ..spec import SNAKE_VARIANTS, SnakeSpec
 from ..validate import ConfigError
 from .envs import ENV_KINDS
 
@@ -18,7 +18,6 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
               processes=(1,), snake: str = "servo") -> dict:
     """Measure everything `modsnake bench` reports; returns one JSON-ready dict (``on_point(partial)`` is
     called after every measurement, so a long run that is cut off keeps what it measured)."""
-    from ..spec import SnakeSpec
     from .envs import env_rate, fold_kernels_vs_torch, make_bench_env, training_rate
     from .timing import device_sync, metadata
 
@@ -111,8 +110,9 @@ def cmd_bench(args) -> int:
     bad = [e for e in args.envs if e not in ENV_KINDS]
     if bad:
         raise ConfigError(f"--envs: got {bad}, allowed: any of {list(ENV_KINDS)}")
-    if args.solvers is None:  # Featherstone's explicit drives go NaN on the servo snake of 2+ folds (measured)
-        args.solvers = [s for s in SOLVERS if not (s == "featherstone" and args.snake == "servo" and args.folds > 1)]
+    if args.solvers is None:  # every solver the snake can run (Featherstone's explicit drives may go NaN on it)
+        diverges = SnakeSpec.variant(args.snake, n=args.folds).featherstone_diverges
+        args.solvers = [s for s in SOLVERS if not (s == "featherstone" and diverges)]
     bad = [s for s in args.solvers if s not in SOLVERS]
     if bad:
         raise ConfigError(f"--solvers: got {bad}, allowed: any of {list(SOLVERS)}")
