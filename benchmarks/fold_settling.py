@@ -1,7 +1,7 @@
 """Where the frozen fold policy fails on the n-fold snake with theta = 0: each fold's own sub-goal, and motion.
 
     python benchmarks/fold_settling.py --local DIR [--folds 3] [--episode-s 2] [--local-gain 1.0]
-                                       [--episodes 300] [--goals validation|held-out|SEED]
+                                       [--episodes 300] [--goals validation|held-out]
 
 At the end of theta = 0 episodes (the sub-goal anchors alone) prints per fold: the share of episodes whose fold
 tip is within the success threshold of its own sub-goal, the median largest joint rate of the fold, and how many
@@ -18,7 +18,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/design_goals.py, when run as a script
-from design_goals import goal_seed  # noqa: E402
+from design_goals import add_goals_flag, goal_seed  # noqa: E402
 
 MOVING = 0.1  # a fold "still moves" when its largest joint rate exceeds this [rad/s]
 
@@ -31,8 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episode-s", type=float, default=2.0, help="episode length [s] (default 2, the task's)")
     p.add_argument("--local-gain", type=float, default=1.0, help="factor on every fold's local action (default 1)")
     p.add_argument("--episodes", type=int, default=300)
-    p.add_argument("--goals", default="validation",
-                   help="validation (default), held-out (final numbers only) or an integer seed of another goal set")
+    add_goals_flag(p)
     return p
 
 
@@ -74,7 +73,7 @@ def main():
     from modsnake_warp.runtime import setup_runtime
 
     setup_runtime("cpu")
-    seed = int(args.goals) if args.goals.lstrip("-").isdigit() else goal_seed(args.goals)
+    seed = goal_seed(args.goals)
     print(json.dumps(settle_stats(load_policy_dir(args.local), args.folds, episode_s=args.episode_s,
                                   local_gain=args.local_gain, episodes=args.episodes, seed=seed), indent=2))
 
