@@ -25,6 +25,11 @@ class Anchor(IntEnum):
     """1 / (folds ahead, this one included) of the way to the global goal."""
     ELBOW = 3
     """As SPLIT with segments of at least ``segment``, zig-zagging toward goals nearer than the folds ahead."""
+    PLAN = 4
+    """Waypoints chained from the mount: fold j's is the ELBOW step from fold j-1's waypoint (the mount for
+    fold 0) toward the goal, in the mount's frame, plus fold j's offset (so an offset moves every waypoint after
+    it too). A fold's sub-goal is its waypoint seen from its current base: it stays put in the world while the
+    folds below move, instead of swinging with their tips as the other anchors do."""
 
 
 #: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
@@ -34,6 +39,46 @@ DEFAULT_SEGMENT = 0.4
 def theta_width(k: int, has_gain: bool, has_residual: bool) -> int:
     """P, the numbers of theta per fold: 3 (sub-goal offset) + 1 (gain) + k (residual), as enabled."""
     return 3 + int(has_gain) + int(has_residual) * k
+
+
+@wp.func
+def clean_theta(r: float):
+    """One raw theta entry -> [-1, 1]; NaN -> 0 (before the clamp, which would turn NaN into -1, a full offset)."""
+    if wp.isnan(r):
+        return 0.0
+    return wp.clamp(r, -1.0, 1.0)
+
+
+@wp.func
+def elbow_anchor(g: wp.vec3, m: float, segment: float):
+    """g: the goal from a fold's base, in a frame whose +x the zig-zag leans to; m: folds still ahead (this one
+    included) -> the elbow anchor: g / m when the goal is at least m segments away, else a zig-zag step of one
+    segment that leaves (m - 1) segments to the goal."""
+    if m <= 1.0:
+        return g
+    d = wp.length(g)
+    if d <= 1.0e-6:
+        return g
+    u = g / d
+    if d >= m * segment:
+        return g / m
+    rest = (m - 1.0) * segment
+    x = (d * d + segment * segment - rest * rest) / (2.0 * d)
+    x = wp.clamp(x, -segment, segment)
+    h = wp.sqrt(wp.max(segment * segment - x * x, 0.0))
+    side = wp.vec3(1.0, 0.0, 0.0) - u * u[0]
+    if wp.length(side) < 1.0e-3:
+        side = wp.vec3(0.0, 0.0, 1.0) - u * u[2]
+    return x * u + h * wp.normalize(side)
+
+
+@wp.func
+def within_reach(a: wp.vec3, reach: float):
+    """a pulled inside the sphere of radius ``reach``."""
+    r = wp.length(a)
+    if r > reach:
+        return a * (reach / r)
+    return a
 
 
 @wp.kernel
@@ -58,46 +103,44 @@ def decode_theta(
 ):
     """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
     anchor + subgoal_scale * theta[0:3] (anchor_goal 0: the origin; 1: the world goal seen from fold i;
-    2: 1/(n-i) of the way to it; 3: "elbow", see below; pulled inside the fold's reach); gain [W, n] = 1 + gain_scale * theta[3]; residual [W*n*k] = residual_scale * theta."""
+    2: 1/(n-i) of the way to it; 3: "elbow", see elbow_anchor; pulled inside the fold's reach), or for 4 ("plan")
+    fold i's waypoint chained from the mount (see Anchor.PLAN); gain [W, n] = 1 + gain_scale * theta[3];
+    residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
     n = fold_base.shape[1]
     row = env * n + fold
     t0 = row * P
     for p in range(P):
-        r = raw_theta[t0 + p]
-        if wp.isnan(r):  # before the clamp, which would turn NaN into -1 (a full offset): NaN holds the anchor
-            r = 0.0
-        theta[t0 + p] = wp.clamp(r, -1.0, 1.0)
-    anchor = wp.vec3(0.0)
-    if anchor_goal != 0:
-        anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
-        m = float(n - fold)
-        if anchor_goal == 2:
-            # "split": share the way among the folds still ahead (this one included): a fold sent its full
-            # length leaves the next one a goal near its own base, the local policy's hardest case.
-            anchor = anchor / m
-        elif anchor_goal == 3 and m > 1.0:
-            # "elbow": segments of at least `segment` (where the local policy is surest); a goal closer than
-            # m segments gets a zig-zag: this fold's tip goes off the line toward its own forward axis, on the
-            # sphere of radius segment, leaving (m - 1) segments to the goal.
-            d = wp.length(anchor)
-            if d > 1.0e-6:
-                u = anchor / d
-                if d >= m * segment:
-                    anchor = anchor / m
-                else:
-                    rest = (m - 1.0) * segment
-                    x = (d * d + segment * segment - rest * rest) / (2.0 * d)
-                    x = wp.clamp(x, -segment, segment)
-                    h = wp.sqrt(wp.max(segment * segment - x * x, 0.0))
-                    side = wp.vec3(1.0, 0.0, 0.0) - u * u[0]
-                    if wp.length(side) < 1.0e-3:
-                        side = wp.vec3(0.0, 0.0, 1.0) - u * u[2]
-                    anchor = x * u + h * wp.normalize(side)
-        r = wp.length(anchor)
-        if r > reach:
-            anchor = anchor * (reach / r)
-    subgoal[env, fold] = anchor + subgoal_scale * wp.vec3(theta[t0], theta[t0 + 1], theta[t0 + 2])
+        theta[t0 + p] = clean_theta(raw_theta[t0 + p])
+    offset = subgoal_scale * wp.vec3(theta[t0], theta[t0 + 1], theta[t0 + 2])
+    if anchor_goal == 4:
+        # "plan": chain the waypoints from the mount in its own frame (this thread redoes the folds below it:
+        # n is small), then see this fold's from its current base.
+        mount = fold_base[env, 0]
+        goal = wp.transform_point(wp.transform_inverse(mount), goal_world[env])
+        w = wp.vec3(0.0)
+        for j in range(fold + 1):
+            tj = (env * n + j) * P
+            step = within_reach(elbow_anchor(goal - w, float(n - j), segment), reach)
+            w = w + step + subgoal_scale * wp.vec3(clean_theta(raw_theta[tj]), clean_theta(raw_theta[tj + 1]),
+                                                   clean_theta(raw_theta[tj + 2]))
+        subgoal[env, fold] = wp.transform_point(wp.transform_inverse(fold_base[env, fold]),
+                                                wp.transform_point(mount, w))
+    else:
+        anchor = wp.vec3(0.0)
+        if anchor_goal != 0:
+            anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
+            m = float(n - fold)
+            if anchor_goal == 2:
+                # "split": share the way among the folds still ahead (this one included): a fold sent its full
+                # length leaves the next one a goal near its own base, the local policy's hardest case.
+                anchor = anchor / m
+            elif anchor_goal == 3:
+                # "elbow": segments of at least `segment` (where the local policy is surest); a goal closer than
+                # m segments gets a zig-zag toward the fold's own forward axis (see elbow_anchor).
+                anchor = elbow_anchor(anchor, m, segment)
+            anchor = within_reach(anchor, reach)
+        subgoal[env, fold] = anchor + offset
     g = float(1.0)
     if has_gain != 0:
         g = 1.0 + gain_scale * theta[t0 + 3]

@@ -55,8 +55,16 @@ def anchor_reference(g, n, i, mode, segment, reach=0.57):
     return a
 
 
+def plan_reference(goal_mount, offsets, i, segment, reach=0.57):
+    """Fold i's "plan" waypoint in the mount frame: elbow steps chained from the mount, each fold's offset added."""
+    n, w = len(offsets), np.zeros(3)
+    for j in range(i + 1):
+        w = w + anchor_reference(goal_mount - w, n, j, "elbow", segment, reach) + offsets[j]
+    return w
+
+
 @pytest.mark.parametrize("theta,anchor", [("subgoal", "split"), ("subgoal_gain_residual", "elbow"),
-                                          ("subgoal_gain", "elbow")])
+                                          ("subgoal_gain", "elbow"), ("subgoal_residual", "plan")])
 def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, anchor):
     local = load_policy_dir(tiny_local_dir)
     cfg = ReuseConfig(theta=theta, decimation=1, anchor=anchor, segment=0.4)
@@ -78,7 +86,12 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, a
         bases, tips, _ = world_frames(env, w)
         for i in range(3):
             g = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3]
-            want = anchor_reference(g, 3, i, anchor, r.segment) + r.subgoal_scale * th[w, i, :3]
+            if anchor == "plan":  # the waypoint chained in the mount frame, seen from fold i's current base
+                g0 = (np.linalg.inv(bases[0]) @ np.append(goal[w], 1.0))[:3]
+                way = plan_reference(g0, r.subgoal_scale * th[w, :, :3], i, r.segment)
+                want = (np.linalg.inv(bases[i]) @ bases[0] @ np.append(way, 1.0))[:3]
+            else:
+                want = anchor_reference(g, 3, i, anchor, r.segment) + r.subgoal_scale * th[w, i, :3]
             assert_allclose(env.subgoal[w, i].numpy(), want, atol=1e-5)
             if r.has_gain:
                 assert_allclose(env._gain.numpy()[w, i], 1 + r.gain_scale * th[w, i, 3], atol=1e-6)
@@ -93,7 +106,7 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, a
             assert_allclose(row[18:21], env.subgoal[w, i].numpy() - tip, atol=2e-5)
     if r.has_residual:
         res = env._residual.numpy().reshape(4, 3, 6)
-        assert_allclose(res, r.residual_scale * th[:, :, 4:], atol=1e-6)
+        assert_allclose(res, r.residual_scale * th[:, :, 3 + r.has_gain:], atol=1e-6)
 
 
 def test_global_observation_reference(tiny_local_dir):
