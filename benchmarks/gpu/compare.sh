@@ -11,7 +11,7 @@ REPO=$(cd "$(dirname "$0")/../.." && pwd)
 R=${R:-/tmp/cmp}
 LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
-B2=${B2:-20000000}; B4=${B4:-40000000}; B8=${B8:-60000000}  # env-step budgets per method and seed
+B2=${B2:-20000000}; B4=${B4:-30000000}; B8=${B8:-40000000}  # env-step budgets per method and seed
 PROBES=${PROBES:-1}
 mkdir -p "$R"
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
@@ -34,7 +34,7 @@ run c4 1800 $M compare --folds 4 --budget "$B4" $C --seeds 0 1 2 --jobs 9 --out 
 run c8 1800 $M compare --folds 8 --budget "$B8" $C --seeds 0 --jobs 3 --out "$R/c8"
 if [ "$PROBES" = 1 ]; then
   G="$M train global --local $LOCAL --device $DEV --num-envs 4096 --set eval_every=25"
-  run p3_long 1800 $G --iterations 800 --set spec.n=3 --out "$R/p3_long"
+  run p3_long 1800 $G --iterations 600 --set spec.n=3 --out "$R/p3_long"
   run p4_res1 1800 $G --iterations 300 --set spec.n=4 --set reuse.residual_scale=1.0 --out "$R/p4_res1"
   run p4_res2 1800 $G --iterations 300 --set spec.n=4 --set reuse.residual_scale=2.0 --out "$R/p4_res2"
   run p4_gain 1800 $G --iterations 300 --set spec.n=4 --set reuse.theta=subgoal_gain_residual --out "$R/p4_gain"
