@@ -2,6 +2,7 @@
 
     python benchmarks/fold_settling.py --local DIR [--folds 3] [--episode-s 2] [--local-gain 1.0]
                                        [--episodes 300] [--goals validation|held-out] [--anchor elbow]
+                                       [--taper M]
 
 At the end of theta = 0 episodes (the sub-goal anchors alone) prints per fold: the share of episodes whose fold
 tip is within the success threshold of its own sub-goal, the median largest joint rate of the fold, and how many
@@ -32,12 +33,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--local-gain", type=float, default=1.0, help="factor on every fold's local action (default 1)")
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--anchor", default="elbow", help="ReuseConfig.anchor of the sub-goals (default elbow)")
+    p.add_argument("--taper", type=float, default=None, help="ReuseConfig.taper [m] (default: ReuseConfig's)")
     add_goals_flag(p)
     return p
 
 
 def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1.0, episodes: int = 300,
-                 seed: int, anchor: str = "elbow") -> dict:
+                 seed: int, anchor: str = "elbow", taper: float | None = None) -> dict:
     """theta = 0 episodes of the fold policy ``local`` (a loaded policy directory) on the n-fold snake of its
     own dynamics; the figures this script prints (see the module docstring)."""
     import torch
@@ -45,7 +47,8 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
 
     # theta = [sub-goal offset (3), gain (1)] per fold; gain = 1 + theta_gain, so theta_gain = local_gain - 1.
-    reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0, anchor=anchor)
+    reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0, anchor=anchor,
+                        **({} if taper is None else {"taper": taper}))
     env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=episode_s), reuse=reuse,
                    num_envs=episodes, seed=seed)
     theta = torch.zeros(env.num_envs, n, reuse.theta_per_fold(local.spec.k))
@@ -58,7 +61,7 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
     miss = env.dist > thr
     return {
-        "folds": n, "anchor": anchor, "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
+        "folds": n, "anchor": anchor, "taper": reuse.taper, "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
         "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],
@@ -77,7 +80,7 @@ def main():
     seed = goal_seed(args.goals)
     print(json.dumps(settle_stats(load_policy_dir(args.local), args.folds, episode_s=args.episode_s,
                                   local_gain=args.local_gain, episodes=args.episodes, seed=seed,
-                                  anchor=args.anchor), indent=2))
+                                  anchor=args.anchor, taper=args.taper), indent=2))
 
 
 if __name__ == "__main__":

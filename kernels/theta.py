@@ -158,14 +158,22 @@ def modulate_local_actions(
     local_action: wp.array[float],
     gain: wp.array2d[float],
     residual: wp.array[float],
+    sub_dist: wp.array2d[float],
     k: int,
+    taper: float,
     action: wp.array[float],
 ):
-    """local_action [W*n*k] from the frozen policy -> action [W*n*k] = gain[w, fold] * local + residual."""
+    """local_action [W*n*k] from the frozen policy -> action [W*n*k] = gain[w, fold] * s * local + residual,
+    s = min(1, sub_dist[w, fold] / taper) (taper > 0; else 1), sub_dist [W, n] the fold tip to its sub-goal [m]."""
     tid = wp.tid()
     row = tid // k
     n = gain.shape[1]
-    action[tid] = gain[row // n, row % n] * local_action[tid] + residual[tid]
+    w = row // n
+    fold = row % n
+    s = float(1.0)
+    if taper > 0.0:
+        s = wp.min(1.0, sub_dist[w, fold] / taper)
+    action[tid] = gain[w, fold] * s * local_action[tid] + residual[tid]
 
 
 def launch_decode_theta(
@@ -202,13 +210,15 @@ def launch_decode_theta(
 
 
 def launch_modulate_local_actions(
-    *, local_action: wp.array, gain: wp.array2d, residual: wp.array, k: int, action: wp.array, device=None
+    *, local_action: wp.array, gain: wp.array2d, residual: wp.array, sub_dist: wp.array2d, k: int,
+    taper: float = 0.0, action: wp.array, device=None
 ) -> None:
-    """Apply each fold's gain and residual to the frozen local policy's actions (flat W*n*k)."""
+    """Apply each fold's gain, distance taper (``taper`` [m], 0 = off) and residual to the frozen local policy's
+    actions (flat W*n*k)."""
     wp.launch(
         modulate_local_actions,
         dim=local_action.shape[0],
-        inputs=[local_action, gain, residual, k],
+        inputs=[local_action, gain, residual, sub_dist, k, float(taper)],
         outputs=[action],
         device=device or action.device,
     )

@@ -103,6 +103,10 @@ class ReuseConfig:
     decimation: int = 1  # control steps per global action; measured on the servo snake (validation, H200, 4096
     #                      worlds, 100 iterations of 3x6): 70 % at 1 against 45 % at 5, 98 % / 93 % on 2x6 [-]
     w_local: float = 0.1  # weight of the folds' summed local reach terms (the paper's eq. 8) [-]
+    taper: float = 0.2  # each fold's local action is scaled by min(1, d / taper), d its tip to its sub-goal; 0 =
+    #                     off. The frozen fold policy twitches near its goal, and stacked folds drive each other
+    #                     on through it: theta = 0 on 2/3/4 servo folds 90/33/9 % without, 98/93/72 % at 0.2 m
+    #                     (validation goals, docs/benchmarks.md §13) [m]
 
     def __post_init__(self):
         v.one_of("ReuseConfig.theta", self.theta, THETA_MODES)
@@ -113,8 +117,9 @@ class ReuseConfig:
         v.positive("ReuseConfig.residual_scale", self.residual_scale)
         v.int_in_range("ReuseConfig.decimation", self.decimation, 1, 1000)
         v.non_negative("ReuseConfig.w_local", self.w_local)
+        v.non_negative("ReuseConfig.taper", self.taper)
         for name, high in (("subgoal_scale", 10.0), ("segment", 100.0), ("gain_scale", 10.0),
-                           ("residual_scale", 10.0), ("w_local", 1.0e3)):  # [m, m, -, -, -]
+                           ("residual_scale", 10.0), ("w_local", 1.0e3), ("taper", 10.0)):  # [m, m, -, -, -, m]
             v.at_most(f"ReuseConfig.{name}", getattr(self, name), high)
 
     @property
@@ -139,4 +144,6 @@ class ReuseConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ReuseConfig":
-        return v.from_dict(cls, d, "ReuseConfig")
+        """Build from :meth:`to_dict` output; unknown keys raise ConfigError. A config saved before ``taper``
+        existed ran without it: it loads with taper 0, not today's default."""
+        return v.from_dict(cls, {"taper": 0.0, **d}, "ReuseConfig")

@@ -82,8 +82,8 @@ class ReuseEnv(SnakeReachBase):
             with torch.inference_mode():
                 self.local_action.copy_(self.local_policy(self.local_obs))
             launch_modulate_local_actions(
-                local_action=self._local_action, gain=self._gain, residual=self._residual, k=self.spec.k,
-                action=self._raw_action, device=s.device,
+                local_action=self._local_action, gain=self._gain, residual=self._residual, sub_dist=self._sub_dist,
+                k=self.spec.k, taper=r.taper, action=self._raw_action, device=s.device,
             )
             launch_apply_fold_actions(
                 raw_action=self._raw_action, clip=lc.action_clip, scale=lc.action_scale, low=self.spec.target_low,
