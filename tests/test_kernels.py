@@ -163,3 +163,29 @@ def test_gravity_compensation_torques(device, n, k):
     for w in range(WORLDS):
         want = gravity_torques(spec, q[w])
         assert_allclose(out[w], want, atol=1e-4 * max(1.0, np.abs(want).max()))
+
+
+@pytest.mark.parametrize("taper", [0.0, 0.2])
+def test_modulate_local_actions_gain_taper_residual(device, taper):
+    from modsnake_warp.kernels.theta import launch_modulate_local_actions
+
+    rng = np.random.default_rng(4)
+    W, n, k = 3, 4, 6
+    local = rng.uniform(-1, 1, W * n * k).astype(np.float32)
+    gain = rng.uniform(0.5, 1.5, (W, n)).astype(np.float32)
+    residual = rng.uniform(-0.5, 0.5, W * n * k).astype(np.float32)
+    dist = rng.uniform(0.0, 0.4, (W, n)).astype(np.float32)  # some folds inside the taper, some beyond it
+    out = wp.zeros(W * n * k, dtype=float, device=device)
+    launch_modulate_local_actions(
+        local_action=wp.array(local, dtype=float, device=device), gain=wp.array(gain, dtype=float, device=device),
+        residual=wp.array(residual, dtype=float, device=device), sub_dist=wp.array(dist, dtype=float, device=device),
+        k=k, taper=taper, action=out, device=device,
+    )
+    want = np.empty_like(local)
+    for w in range(W):
+        for i in range(n):
+            s = 1.0 if taper == 0.0 else min(1.0, dist[w, i] / taper)
+            for j in range(k):
+                t = (w * n + i) * k + j
+                want[t] = gain[w, i] * s * local[t] + residual[t]
+    assert_allclose(out.numpy(), want, atol=1e-6)

@@ -193,3 +193,12 @@ def test_theta_action_rate_acts_with_its_configured_weight(tiny_local_dir):
         assert_allclose(rew.numpy(), want, rtol=1e-5, atol=1e-6)
         assert_allclose(float(extras["log"]["/reward/action_rate"]), want.mean(), rtol=1e-5)
         prev = th
+
+
+def test_reuse_config_saved_before_taper_loads_without_it():
+    old = ReuseConfig().to_dict()
+    del old["taper"]
+    assert ReuseConfig.from_dict(old).taper == 0.0  # what that run trained with, not today's default
+    assert ReuseConfig.from_dict(ReuseConfig().to_dict()).taper == ReuseConfig().taper
+    with pytest.raises(ConfigError, match="ReuseConfig.taper"):
+        ReuseConfig(taper=-0.1)
