@@ -2,7 +2,7 @@
 
     python benchmarks/fold_settling.py --local DIR [--folds 3] [--episode-s 2] [--local-gain 1.0]
                                        [--episodes 300] [--goals validation|held-out] [--anchor elbow]
-                                       [--taper M]
+                                       [--taper M] [--stagger T] [--freeze-after T]
 
 At the end of theta = 0 episodes (the sub-goal anchors alone) prints per fold: the share of episodes whose fold
 tip is within the success threshold of its own sub-goal, the median largest joint rate of the fold, and how many
@@ -34,14 +34,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--anchor", default="elbow", help="ReuseConfig.anchor of the sub-goals (default elbow)")
     p.add_argument("--taper", type=float, default=None, help="ReuseConfig.taper [m] (default: ReuseConfig's)")
+    p.add_argument("--stagger", type=int, default=0, help="fold i's local action starts after i * T control steps")
+    p.add_argument("--freeze-after", type=int, default=None, help="every local action off from control step T on")
     add_goals_flag(p)
     return p
 
 
 def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1.0, episodes: int = 300,
-                 seed: int, anchor: str = "elbow", taper: float | None = None) -> dict:
+                 seed: int, anchor: str = "elbow", taper: float | None = None, stagger: int = 0,
+                 freeze_after: int | None = None) -> dict:
     """theta = 0 episodes of the fold policy ``local`` (a loaded policy directory) on the n-fold snake of its
-    own dynamics; the figures this script prints (see the module docstring)."""
+    own dynamics; the figures this script prints (see the module docstring). ``stagger`` T: fold i's local
+    action is off (gain 0) for its first i * T control steps (lower folds settle first); ``freeze_after`` T:
+    every local action is off from control step T on (the targets hold: how fast the snake itself comes to rest;
+    adds the median largest joint rate per fold 2, 5, 10 and 25 steps later)."""
     import torch
 
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
@@ -52,22 +58,28 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=episode_s), reuse=reuse,
                    num_envs=episodes, seed=seed)
     theta = torch.zeros(env.num_envs, n, reuse.theta_per_fold(local.spec.k))
-    theta[:, :, 3] = local_gain - 1.0
-    theta = theta.view(env.num_envs, -1)
-    for _ in range(env.max_episode_length - 1):  # the last step would reset the episode: read the state before it
-        env.step(theta)
+    decay = {}
+    for t in range(env.max_episode_length - 1):  # the last step would reset the episode: read the state before it
+        on = torch.tensor([float(t >= i * stagger and (freeze_after is None or t < freeze_after)) for i in range(n)])
+        theta[:, :, 3] = local_gain * on - 1.0
+        env.step(theta.view(env.num_envs, -1))
+        if freeze_after is not None and t - freeze_after + 1 in (2, 5, 10, 25):
+            r = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2).median(0).values
+            decay[str(t - freeze_after + 1)] = [round(float(x), 4) for x in r]
     thr = env.cfg.success_threshold
     sub_ok = (env.sub_dist < thr).float().mean(0)  # [n]
     rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
     miss = env.dist > thr
     return {
-        "folds": n, "anchor": anchor, "taper": reuse.taper, "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
+        "folds": n, "anchor": anchor, "taper": reuse.taper, "stagger": stagger, "freeze_after": freeze_after,
+        "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
         "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],
         "median_largest_joint_rate_rad_s": [round(float(x), 4) for x in rate.median(0).values],
         "miss_while_last_fold_moves": float((miss & (rate[:, -1] > MOVING)).float().mean()),
         "median_last_fold_rate_of_misses_rad_s": float(rate[miss, -1].median()) if miss.any() else None,
+        **({"median_largest_joint_rate_after_freeze_rad_s": decay} if decay else {}),
     }
 
 
@@ -80,7 +92,8 @@ def main():
     seed = goal_seed(args.goals)
     print(json.dumps(settle_stats(load_policy_dir(args.local), args.folds, episode_s=args.episode_s,
                                   local_gain=args.local_gain, episodes=args.episodes, seed=seed,
-                                  anchor=args.anchor, taper=args.taper), indent=2))
+                                  anchor=args.anchor, taper=args.taper, stagger=args.stagger,
+                                  freeze_after=args.freeze_after), indent=2))
 
 
 if __name__ == "__main__":

@@ -86,7 +86,7 @@ def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int
     if stage == "local":
         return fold_obs_dim(spec.k), spec.k
     if stage == "global":
-        P = ReuseConfig.from_dict(config.get("reuse", {})).theta_per_fold(spec.k)
+        P = ReuseConfig.from_saved(config.get("reuse", {})).theta_per_fold(spec.k)
         return global_obs_dim(spec.n, spec.k, P), spec.n * P
     return global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # flat and a3c act on every joint
 
@@ -132,7 +132,7 @@ def load_policy_dir(path: str, device: str = "cpu", flag: str = "--policy") -> P
         if stage == "global":
             from .envs.config import ReuseConfig
 
-            ReuseConfig.from_dict(config.get("reuse", {}))
+            ReuseConfig.from_saved(config.get("reuse", {}))
     except ConfigError as e:
         raise ConfigError(f"policy: {config_file}: {e}") from None
     if stage == "local" and spec.n != 1:

@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.cli import main
-from modsnake_warp.envs import FlatEnv, ReuseEnv
+from modsnake_warp.envs import FlatEnv, ReuseConfig, ReuseEnv
 from modsnake_warp.policy_io import load_policy_dir
 
 TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_episodes=8", "--set", "eval_every=1"]
@@ -44,6 +44,9 @@ def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
     m = json.load(open(os.path.join(global_dir, "metrics.json")))
     # Env steps are simulator control steps: worlds x steps per env x decimation per iteration.
     assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 16 * 1 and m["local_env_steps"] == 2 * 16 * 24
+    # The run trained with today's defaults (the taper among them) and says so in full in its config.json.
+    saved = json.load(open(os.path.join(global_dir, "config.json")))["reuse"]
+    assert saved == ReuseConfig().to_dict()
     capsys.readouterr()
     assert main(["eval", "--policy", global_dir, "--episodes", "6", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)

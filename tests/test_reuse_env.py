@@ -198,7 +198,9 @@ def test_theta_action_rate_acts_with_its_configured_weight(tiny_local_dir):
 def test_reuse_config_saved_before_taper_loads_without_it():
     old = ReuseConfig().to_dict()
     del old["taper"]
-    assert ReuseConfig.from_dict(old).taper == 0.0  # what that run trained with, not today's default
-    assert ReuseConfig.from_dict(ReuseConfig().to_dict()).taper == ReuseConfig().taper
+    assert ReuseConfig.from_saved(old).taper == 0.0  # what that run trained with, not today's default
+    assert ReuseConfig.from_saved(ReuseConfig().to_dict()).taper == ReuseConfig().taper
+    # A preset's partial "reuse" section gets today's defaults, taper included (a run saves it in full).
+    assert ReuseConfig.from_dict({}).taper == ReuseConfig().taper > 0
     with pytest.raises(ConfigError, match="ReuseConfig.taper"):
         ReuseConfig(taper=-0.1)

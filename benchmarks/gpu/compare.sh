@@ -34,10 +34,10 @@ run c4 1800 $M compare --folds 4 --budget "$B4" $C --seeds 0 1 2 --jobs 9 --out 
 run c8 1800 $M compare --folds 8 --budget "$B8" $C --seeds 0 --jobs 3 --out "$R/c8"
 if [ "$PROBES" = 1 ]; then
   G="$M train global --local $LOCAL --device $DEV --num-envs 4096 --set eval_every=25"
-  run p3 1800 $G --iterations 400 --set spec.n=3 --out "$R/p3"
-  run p4 1800 $G --iterations 400 --set spec.n=4 --out "$R/p4"
-  run p6 1800 $G --iterations 300 --set spec.n=6 --out "$R/p6"
-  run p8 1800 $G --iterations 300 --set spec.n=8 --out "$R/p8"
+  run p3 1800 $G --iterations 250 --set spec.n=3 --out "$R/p3"
+  run p4 1800 $G --iterations 250 --set spec.n=4 --out "$R/p4"
+  run p6 1800 $G --iterations 200 --set spec.n=6 --out "$R/p6"
+  run p8 1800 $G --iterations 200 --set spec.n=8 --out "$R/p8"
 fi
 # 2. issue 14 §4 re-measured on validation once the 2-fold comparison frees its slots: the local curriculum (30 %
 # of training goals near the mount against none) and layer 2's learning-rate schedule (fixed 3e-4 against rsl-rl's

@@ -144,6 +144,11 @@ class ReuseConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ReuseConfig":
-        """Build from :meth:`to_dict` output; unknown keys raise ConfigError. A config saved before ``taper``
-        existed ran without it: it loads with taper 0, not today's default."""
-        return v.from_dict(cls, {"taper": 0.0, **d}, "ReuseConfig")
+        """Build from a (partial) dict, the defaults filling the rest; unknown keys raise ConfigError."""
+        return v.from_dict(cls, d, "ReuseConfig")
+
+    @classmethod
+    def from_saved(cls, d: dict) -> "ReuseConfig":
+        """The config a saved run trained with (its config.json's ``reuse``, written in full by every run): one
+        saved before ``taper`` existed ran without it, so it loads with taper 0, not today's default."""
+        return cls.from_dict({"taper": 0.0, **d})

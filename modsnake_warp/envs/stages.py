@@ -69,7 +69,7 @@ def _local_env(env, spec, reach, config, num_envs, device, seed, local):
 
 
 def _reuse_env(env, spec, reach, config, num_envs, device, seed, local):
-    return env(spec, local, reach, ReuseConfig.from_dict(config["reuse"]), num_envs, device, seed=seed)
+    return env(spec, local, reach, ReuseConfig.from_saved(config["reuse"]), num_envs, device, seed=seed)
 
 
 def _flat_env(env, spec, reach, config, num_envs, device, seed, local):
