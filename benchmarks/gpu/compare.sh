@@ -12,7 +12,7 @@ R=${R:-/tmp/cmp}
 LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
 B2=${B2:-20000000}; B4=${B4:-30000000}; B8=${B8:-40000000}  # env-step budgets per method and seed
-PROBES=${PROBES:-1}
+PROBES=${PROBES:-0}  # 1: also the layer-2 probes and the §4 re-measurements below
 mkdir -p "$R"
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
 cd /tmp
@@ -28,10 +28,12 @@ C="--device $DEV --methods reuse reuse_pretrained flat --local $LOCAL"
 run warm 900 $M compare --quick $C --out "$R/warm"
 wait
 
-# 1. the comparisons (each child logs under its --out/logs) and the probes
-run c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 9 --out "$R/c2"
-run c4 1800 $M compare --folds 4 --budget "$B4" $C --seeds 0 1 2 --jobs 9 --out "$R/c4"
-run c8 1800 $M compare --folds 8 --budget "$B8" $C --seeds 0 --jobs 3 --out "$R/c8"
+# 1. the comparisons (each child logs under its --out/logs) and the probes. Measured on an H100 host (16 cores):
+# 21 compare processes of the CPU-sized presets (1024 worlds) beside 4 probes ran at 8k steps/s each (CPU-bound
+# launches): 10 processes at a time is about what the host's cores feed.
+run c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 4 --out "$R/c2"
+run c4 1800 $M compare --folds 4 --budget "$B4" $C --seeds 0 1 2 --jobs 4 --out "$R/c4"
+run c8 1800 $M compare --folds 8 --budget "$B8" $C --seeds 0 --jobs 2 --out "$R/c8"
 if [ "$PROBES" = 1 ]; then
   G="$M train global --local $LOCAL --device $DEV --num-envs 4096 --set eval_every=25"
   run p3 1800 $G --iterations 250 --set spec.n=3 --out "$R/p3"
