@@ -21,6 +21,8 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/design_goals.py, when run as a script
 from design_goals import add_goals_flag, goal_seed  # noqa: E402
 
+from modsnake_warp.envs.config import ANCHORS  # noqa: E402
+
 MOVING = 0.1  # a fold "still moves" when its largest joint rate exceeds this [rad/s]
 
 
@@ -32,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episode-s", type=float, default=2.0, help="episode length [s] (default 2, the task's)")
     p.add_argument("--local-gain", type=float, default=1.0, help="factor on every fold's local action (default 1)")
     p.add_argument("--episodes", type=int, default=300)
-    p.add_argument("--anchor", default="elbow", help="ReuseConfig.anchor of the sub-goals (default elbow)")
+    p.add_argument("--anchor", default="elbow", choices=ANCHORS, help="ReuseConfig.anchor of the sub-goals (default elbow)")
     p.add_argument("--taper", type=float, default=None, help="ReuseConfig.taper [m] (default: ReuseConfig's)")
     p.add_argument("--stagger", type=int, default=0, help="fold i's local action starts after i * T control steps")
     p.add_argument("--freeze-after", type=int, default=None, help="every local action off from control step T on")

@@ -28,8 +28,8 @@ class Anchor(IntEnum):
     PLAN = 4
     """Waypoints chained from the mount: fold j's is the ELBOW step from fold j-1's waypoint (the mount for
     fold 0) toward the goal, in the mount's frame, plus fold j's offset (so an offset moves every waypoint after
-    it too). A fold's sub-goal is its waypoint seen from its current base: it stays put in the world while the
-    folds below move, instead of swinging with their tips as the other anchors do."""
+    it too). A fold's sub-goal is its waypoint seen from its current base (pulled inside its reach): it stays
+    put in the world while the folds below move, instead of swinging with their tips as the other anchors do."""
 
 
 #: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
@@ -124,8 +124,9 @@ def decode_theta(
             step = within_reach(elbow_anchor(goal - w, float(n - j), segment), reach)
             w = w + step + subgoal_scale * wp.vec3(clean_theta(raw_theta[tj]), clean_theta(raw_theta[tj + 1]),
                                                    clean_theta(raw_theta[tj + 2]))
-        subgoal[env, fold] = wp.transform_point(wp.transform_inverse(fold_base[env, fold]),
-                                                wp.transform_point(mount, w))
+        # Off-plan folds below can leave the waypoint out of this fold's reach: pull it in, as the other anchors.
+        subgoal[env, fold] = within_reach(wp.transform_point(wp.transform_inverse(fold_base[env, fold]),
+                                                             wp.transform_point(mount, w)), reach)
     else:
         anchor = wp.vec3(0.0)
         if anchor_goal != 0:

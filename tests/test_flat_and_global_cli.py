@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 from modsnake_warp import SnakeSpec
 from modsnake_warp.cli import main
 from modsnake_warp.envs import FlatEnv, ReuseConfig, ReuseEnv
+from modsnake_warp.envs.stages import policy_env
 from modsnake_warp.policy_io import load_policy_dir
 
 TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_episodes=8", "--set", "eval_every=1"]
@@ -77,3 +78,24 @@ def test_flat_stage_trains_and_bad_local_flags(tmp_path, tiny_local_dir, capsys)
     assert "--local: missing" in capsys.readouterr().err
     assert main(["train", "global", "--local", out, "--out", str(tmp_path / "g2")]) == 2
     assert "holds a 'flat' policy" in capsys.readouterr().err
+
+
+def test_a_run_saved_before_the_taper_evaluates_and_resumes_as_it_trained(global_dir, tmp_path, capsys):
+    import shutil
+
+    old = str(tmp_path / "old")
+    shutil.copytree(global_dir, old)
+    path = os.path.join(old, "config.json")
+    config = json.load(open(path))
+    del config["reuse"]["taper"]  # what every run wrote before the taper existed
+    json.dump(config, open(path, "w"))
+    pol = load_policy_dir(old)
+    env = policy_env(pol, pol.spec, 2, "cpu", 0)  # what eval, export-usd and render run it in
+    assert env.reuse.taper == 0.0  # as it trained, not today's default
+    capsys.readouterr()
+    local = os.path.join(old, "local")
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "reuse.taper=0.2" in err and "--set reuse.taper=0.0" in err
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY,
+                 "--set", "reuse.taper=0.0"]) == 0

@@ -90,6 +90,8 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, a
                 g0 = (np.linalg.inv(bases[0]) @ np.append(goal[w], 1.0))[:3]
                 way = plan_reference(g0, r.subgoal_scale * th[w, :, :3], i, r.segment)
                 want = (np.linalg.inv(bases[i]) @ bases[0] @ np.append(way, 1.0))[:3]
+                if np.linalg.norm(want) > 0.57:  # pulled inside the fold's reach
+                    want *= 0.57 / np.linalg.norm(want)
             else:
                 want = anchor_reference(g, 3, i, anchor, r.segment) + r.subgoal_scale * th[w, i, :3]
             assert_allclose(env.subgoal[w, i].numpy(), want, atol=1e-5)
@@ -204,3 +206,34 @@ def test_reuse_config_saved_before_taper_loads_without_it():
     assert ReuseConfig.from_dict({}).taper == ReuseConfig().taper > 0
     with pytest.raises(ConfigError, match="ReuseConfig.taper"):
         ReuseConfig(taper=-0.1)
+
+
+class RecordingPolicy(torch.nn.Module):
+    """Wraps the frozen policy and keeps its last input and output."""
+
+    def __init__(self, inner):
+        super().__init__()
+        self.inner = inner
+
+    def forward(self, x):
+        self.x, self.y = x.clone(), self.inner(x).clone()
+        return self.y
+
+
+def test_env_applies_gain_taper_and_residual_to_the_local_action(tiny_local_dir):
+    local = load_policy_dir(tiny_local_dir)
+    cfg = ReuseConfig(theta="subgoal_gain_residual", taper=1.0)  # wide: the tiny policy's folds lie on both sides
+    rec = RecordingPolicy(local.policy)
+    local.policy = rec  # pyright: ignore[reportAttributeAccessIssue]  (a recording wrapper)
+    env = ReuseEnv(SnakeSpec(n=3), local, reuse=cfg, num_envs=4, seed=5)
+    gen = torch.Generator().manual_seed(6)
+    for _ in range(3):
+        a = torch.randn(4, env.num_actions, generator=gen)
+        env.step(a)
+    # The fold's distance to its sub-goal as the local policy saw it (its observation: tip 12:15, sub-goal 15:18).
+    d = (rec.x[:, 15:18] - rec.x[:, 12:15]).norm(dim=1).numpy()
+    th = a.clamp(-1, 1).numpy().reshape(4 * 3, -1)
+    gain = 1 + cfg.gain_scale * th[:, 3]
+    want = gain[:, None] * np.minimum(1.0, d / cfg.taper)[:, None] * rec.y.numpy() + cfg.residual_scale * th[:, 4:]
+    assert (d < cfg.taper).any() and (d > cfg.taper).any()  # both sides of the taper are checked
+    assert_allclose(env._raw_action.numpy().reshape(12, 6), want, atol=1e-5)

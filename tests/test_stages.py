@@ -3,7 +3,7 @@
 import pytest
 
 from modsnake_warp import SnakeSpec
-from modsnake_warp.envs import LocalPolicy, RandomLocal, ReachConfig
+from modsnake_warp.envs import LocalPolicy, RandomLocal, ReachConfig, ReuseConfig
 from modsnake_warp.envs.stages import STAGES, build_env, get_stage, random_local_policy
 from modsnake_warp.validate import ConfigError
 
@@ -43,7 +43,7 @@ def test_each_stage_builds_its_env_on_its_snake(name):
     entry = STAGES[name]
     spec = entry.spec_of(SnakeSpec(n=2, k=3))
     local = random_local_policy(spec, "cpu") if entry.needs_local else None
-    env = build_env(name, spec, {"reach": {}, "reuse": {}}, 2, "cpu", 0, local)
+    env = build_env(name, spec, {"reach": {}, "reuse": ReuseConfig().to_dict()}, 2, "cpu", 0, local)
     assert type(env) is entry.env
     assert env.spec.n == (1 if entry.fold_only else 2) and env.spec.k == 3
 

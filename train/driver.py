@@ -118,6 +118,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     run = RunDir(out)
     if resume:
         run.check_resumable()
+        if "reuse" in config:
+            run.check_same_reuse(config["reuse"])
     run.check_fresh(resume=resume, force=force)
     obs_dim, act_dim = policy_io_sizes(stage, spec, config)
     check_run_fits(device=device, worlds=preset["num_envs"], links=spec.dof, obs_dim=obs_dim, act_dim=act_dim,

@@ -35,6 +35,28 @@ class RunDir:
             raise ConfigError(f"--resume: no checkpoint at {self.checkpoint}, allowed: a directory of an earlier "
                               "'modsnake train'")
 
+    def check_same_reuse(self, reuse: dict) -> None:
+        """ConfigError naming --resume if the run here trained layer 2 with other theta settings than ``reuse``
+        (a resumed run would continue, and record, the new ones as if it had always used them)."""
+        import json
+
+        from modsnake_warp.envs.config import ReuseConfig
+
+        path = os.path.join(self.path, "config.json")
+        if not os.path.isfile(path):
+            return
+        with open(path) as f:
+            saved = json.load(f).get("reuse")
+        if saved is None:
+            return
+        before = ReuseConfig.from_saved(saved).to_dict()
+        diff = sorted(k for k in reuse if before.get(k) != reuse[k])
+        if diff:
+            got = ", ".join(f"reuse.{k}={reuse[k]!r}" for k in diff)
+            was = " ".join(f"--set reuse.{k}={before.get(k)}" for k in diff)
+            raise ConfigError(f"--resume: {self.path} trained with other theta settings than {got}, allowed: the "
+                              f"same ones ({was})")
+
     def check_fresh(self, *, resume: bool, force: bool) -> None:
         """ConfigError naming --out if a finished (or interrupted) run's policy.pt is here and neither --resume
         nor --force says what to do with it: a new run would silently replace its policy."""

@@ -14,6 +14,8 @@ DEV=${DEV:-cuda:0}
 B2=${B2:-20000000}; B4=${B4:-30000000}; B8=${B8:-40000000}  # env-step budgets per method and seed
 PROBES=${PROBES:-0}  # 1: also the layer-2 probes and the §4 re-measurements below
 mkdir -p "$R"
+R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)  # absolute: the runs start from /tmp
+: > "$R/status"  # this campaign's lines only (phase 2 waits for one of them)
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
 cd /tmp
 M="python3 -m modsnake_warp.cli"

@@ -6,6 +6,7 @@ import time
 
 import torch
 
+from ..envs.config import ReuseConfig
 from ..envs.stages import STAGES, build_env, random_local_policy
 from ..validate import ConfigError
 from .timing import rate
@@ -32,7 +33,8 @@ def make_bench_env(kind: str, spec, worlds: int, device: str, local=None, proces
         raise ConfigError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
     entry = STAGES[STAGE_OF[kind]]
     stage_spec = entry.spec_of(spec)
-    defaults = {"reach": {}, "reuse": {}}  # every env with its default task
+    # every env with its default task; build_env reads "reuse" as a saved run's, so resolve the defaults here
+    defaults = {"reach": {}, "reuse": ReuseConfig().to_dict()}
     if processes > 1:
         from ..envs.multiproc import EnvFactory, ProcessVecEnv
 
@@ -123,7 +125,7 @@ def training_rate(stage: str, device: str, iterations: int = 3, local=None) -> d
 
     preset = resolve_preset(stage, {})
     spec = stage_spec(stage, preset)
-    config = {"reach": preset["reach"], "reuse": preset.get("reuse", {})}
+    config = {"reach": preset["reach"], "reuse": ReuseConfig.from_dict(preset.get("reuse", {})).to_dict()}
     if STAGES[stage].needs_local:
         local = local or random_local_policy(SnakeSpec.from_dict(preset["spec"]), device)
     env = make_env(stage, spec, config, preset["num_envs"], device, 0, local)

@@ -95,7 +95,8 @@ class ReuseConfig:
     #                                  in docs/benchmarks.md: residual best at equal budget)
     anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
     #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
-    #                      least `segment`, zig-zagging toward near goals, "none": the fold's base
+    #                      least `segment`, zig-zagging toward near goals, "plan": elbow waypoints chained
+    #                      from the mount (fixed in the world while lower folds move), "none": the fold's base
     segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
@@ -151,4 +152,6 @@ class ReuseConfig:
     def from_saved(cls, d: dict) -> "ReuseConfig":
         """The config a saved run trained with (its config.json's ``reuse``, written in full by every run): one
         saved before ``taper`` existed ran without it, so it loads with taper 0, not today's default."""
+        if not isinstance(d, dict):
+            return cls.from_dict(d)  # its one-line error names what the section must be
         return cls.from_dict({"taper": 0.0, **d})
