@@ -27,8 +27,11 @@ RANK_SEED_STRIDE = 104_729
 
 
 def resolve_preset(stage: str, overrides: dict | None, seed=None, num_envs=None, iterations=None) -> dict:
-    """The stage's preset with ``overrides`` and the CLI's flags applied, validated."""
+    """The stage's preset with ``overrides`` and the CLI's flags applied, validated; a ``reuse`` section comes back
+    in full (today's defaults filled in), the form every env builder and saved run reads."""
     preset = merge(load_preset(stage), overrides or {})
+    if "reuse" in preset:
+        preset["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
     for key, value in (("seed", seed), ("num_envs", num_envs), ("iterations", iterations)):
         if value is not None:
             preset[key] = value
@@ -113,7 +116,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         local = load_policy_dir(local_dir, device, flag="--local")
         if local.stage != "local":
             raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
-        config["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
+        config["reuse"] = preset["reuse"]
     progress = Progress(stage, quiet=quiet or not main)
     run = RunDir(out)
     if resume:

@@ -125,7 +125,7 @@ def training_rate(stage: str, device: str, iterations: int = 3, local=None) -> d
 
     preset = resolve_preset(stage, {})
     spec = stage_spec(stage, preset)
-    config = {"reach": preset["reach"], "reuse": ReuseConfig.from_dict(preset.get("reuse", {})).to_dict()}
+    config = {"reach": preset["reach"], "reuse": preset.get("reuse", {})}  # resolve_preset filled it in
     if STAGES[stage].needs_local:
         local = local or random_local_policy(SnakeSpec.from_dict(preset["spec"]), device)
     env = make_env(stage, spec, config, preset["num_envs"], device, 0, local)
