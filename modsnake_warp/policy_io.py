@@ -70,7 +70,8 @@ def _read_json(path: str, what: str):
         raise ConfigError(f"policy: {path} is not valid JSON ({e})") from None
 
 
-def _read_object(path: str, what: str) -> dict:
+def read_object(path: str, what: str) -> dict:
+    """The JSON object in ``path`` (``what`` names the file in errors); ConfigError if unreadable or not an object."""
     obj = _read_json(path, what)
     if not isinstance(obj, dict):
         raise ConfigError(f"policy: {path} holds a JSON {type(obj).__name__}, allowed: a JSON object "
@@ -117,12 +118,12 @@ def load_policy_dir(path: str, device: str = "cpu", flag: str = "--policy") -> P
     if not os.path.isdir(path):
         raise ConfigError(f"{flag}: {path} is not a directory, allowed: a directory written by 'modsnake train'")
     config_file, spec_file = os.path.join(path, "config.json"), os.path.join(path, "spec.json")
-    config = _read_object(config_file, "config.json")
+    config = read_object(config_file, "config.json")
     stage = config.get("stage", "local")
     if stage not in POLICY_STAGES:
         raise ConfigError(f"policy: {config_file}: stage is {stage!r}, allowed: {POLICY_STAGES}")
     try:
-        spec = SnakeSpec.from_dict(_read_object(spec_file, "spec.json"))
+        spec = SnakeSpec.from_dict(read_object(spec_file, "spec.json"))
     except ConfigError as e:
         if str(e).startswith("policy: "):
             raise

@@ -11,7 +11,7 @@ import json
 import os
 import shutil
 
-from modsnake_warp.policy_io import write_json
+from modsnake_warp.policy_io import read_object, write_json
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
@@ -38,15 +38,12 @@ class RunDir:
     def check_same_reuse(self, reuse: dict) -> None:
         """ConfigError naming --resume if the run here trained layer 2 with other theta settings than ``reuse``
         (a resumed run would continue, and record, the new ones as if it had always used them)."""
-        import json
-
         from modsnake_warp.envs.config import ReuseConfig
 
         path = os.path.join(self.path, "config.json")
         if not os.path.isfile(path):
             return
-        with open(path) as f:
-            saved = json.load(f).get("reuse")
+        saved = read_object(path, "config.json").get("reuse")
         if saved is None:
             return
         before = ReuseConfig.from_saved(saved).to_dict()
