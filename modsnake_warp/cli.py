@@ -106,7 +106,8 @@ def cmd_compare(args) -> int:
     if args.report_only:  # the directory says what it holds; --methods / --seeds pick a subset
         for flag, value in (("--budget", args.budget), ("--eval-every", args.eval_every),
                             ("--eval-episodes", args.eval_episodes), ("--folds", args.folds),
-                            ("--local-iterations", args.local_iterations), ("--local", args.local)):
+                            ("--local-iterations", args.local_iterations), ("--local", args.local),
+                            ("--num-envs", args.num_envs)):
             if value is not None:
                 raise ConfigError(f"{flag}: not with --report-only, allowed: --methods / --seeds to pick runs "
                                   "(the runs in --out say their own settings)")
@@ -115,7 +116,8 @@ def cmd_compare(args) -> int:
     device = setup_runtime(args.device)
     cfg = config_from_flags(args.quick, budget=args.budget, eval_every=args.eval_every,
                             eval_episodes=args.eval_episodes, seeds=args.seeds, methods=args.methods,
-                            local_iterations=args.local_iterations, folds=args.folds, local_dir=args.local)
+                            local_iterations=args.local_iterations, folds=args.folds, local_dir=args.local,
+                            num_envs=args.num_envs)
     if args.only:  # one run of a parallel comparison (a child process)
         method, seed = parse_only(args.only)
         run_one(args.out, cfg, method, seed, device, say)
@@ -223,6 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a trained layer-1 policy for the reuse_pretrained method (its steps are not counted)")
     cp.add_argument("--local-iterations", type=positive_int("--local-iterations"), default=None,
                     help="layer-1 PPO iterations of the reuse method (default: the local preset's)")
+    cp.add_argument("--num-envs", type=positive_int("--num-envs"), default=None,
+                    help="worlds of every PPO method (default: each preset's, 1024; 4096 suits a GPU); A3C keeps its own")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")

@@ -53,7 +53,7 @@ QUICK_A3C = {"eval_episodes": 16, "a3c": {"worlds_per_worker": 8, "hidden": [32,
 #: so the whole comparison is a smoke test of a minute or two on a CPU, not the 1e7-step measurement.
 QUICK_COMPARE = {"budget": 3000, "eval_every": 1000, "eval_episodes": 16, "seeds": (0,)}
 #: Fields that must agree for a finished run to be reused, or for runs to be reported together.
-RUN_FIELDS = ("budget", "eval_every", "eval_episodes", "quick", "folds")
+RUN_FIELDS = ("budget", "eval_every", "eval_episodes", "quick", "folds", "num_envs")
 
 
 @dataclass(kw_only=True)
@@ -69,6 +69,7 @@ class CompareConfig:
     quick: bool = False  # tiny worlds and networks: a smoke test of the whole comparison
     folds: int = 2  # folds n of the snake every method trains on (DOF = n * k) [-]
     local_dir: str | None = None  # reuse_pretrained: the trained layer-1 policy directory it reuses
+    num_envs: int | None = None  # worlds of every PPO method's runner (None: each preset's; a GPU takes 4096) [-]
 
     def __post_init__(self):
         from . import validate as v
@@ -78,6 +79,8 @@ class CompareConfig:
         v.int_at_least("--eval-every", self.eval_every, 1)
         v.int_at_least("--eval-episodes", self.eval_episodes, 1)
         v.int_at_least("--folds", self.folds, 1)
+        if self.num_envs is not None:
+            v.int_at_least("--num-envs", self.num_envs, 1)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
         bad = [m for m in self.methods if not _valid_method(m)]
@@ -162,8 +165,15 @@ def snake_of(cfg: CompareConfig):
     return SnakeSpec.from_dict({**load_preset("flat")["spec"], "n": cfg.folds})
 
 
-def _spec_overrides(cfg: CompareConfig) -> dict:
-    return {"spec": {"n": cfg.folds}}
+def _local_overrides(cfg: CompareConfig) -> dict:
+    """Layer 1's preset overrides (the fold is the snake's, so no spec): --quick's small runs, then --num-envs
+    (which wins over --quick's worlds). A3C keeps its own workers' worlds."""
+    return {**(QUICK_PPO if cfg.quick else {}), **({"num_envs": cfg.num_envs} if cfg.num_envs is not None else {})}
+
+
+def _ppo_overrides(cfg: CompareConfig) -> dict:
+    """Preset overrides of the n-fold PPO stages (layer 2, flat PPO): layer 1's and the snake's folds."""
+    return {**_local_overrides(cfg), "spec": {"n": cfg.folds}}
 
 
 # ---------------------------------------------------------------------- one run per method
@@ -191,7 +201,7 @@ def _global_preset(cfg: CompareConfig, seed: int):
     from .envs import ReuseConfig
     from .train.driver import resolve_preset
 
-    overrides = {**(QUICK_PPO if cfg.quick else {}), **_spec_overrides(cfg)}
+    overrides = _ppo_overrides(cfg)
     preset = resolve_preset("global", overrides, seed)
     per_it = (preset["num_envs"] * preset["runner"]["num_steps_per_env"]
               * ReuseConfig.from_dict(preset["reuse"]).decimation)
@@ -223,7 +233,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
     from .policy_io import load_policy_dir
     from .train.driver import resolve_preset, train_local
 
-    quick = QUICK_PPO if cfg.quick else {}
+    quick = _local_overrides(cfg)
     local_its = cfg.local_iterations or (2 if cfg.quick else None)
     local_preset = resolve_preset("local", quick, seed, iterations=local_its)
     _, global_preset, per_global_it = _global_preset(cfg, seed)
@@ -284,7 +294,7 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict
     from .curves import Curve
     from .train.driver import resolve_preset, train_stage
 
-    overrides = {**(QUICK_PPO if cfg.quick else {}), **_spec_overrides(cfg)}
+    overrides = _ppo_overrides(cfg)
     preset = resolve_preset("flat", overrides, seed)
     its = iterations_within(cfg.budget, preset["num_envs"] * preset["runner"]["num_steps_per_env"], "flat PPO")
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
@@ -311,7 +321,7 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     if cap < chunk:
         raise ConfigError(f"--budget: {cfg.budget} steps leave no room for A3C's {ac.workers} workers x one rollout "
                           f"({chunk} steps each), allowed: a larger --budget")
-    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": {**a3c, "total_env_steps": cap}, **_spec_overrides(cfg)}
+    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": {**a3c, "total_env_steps": cap}, "spec": {"n": cfg.folds}}
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="A3C")
     say(f"[compare] a3c seed {seed}: {cfg.budget} steps -> {out}")
     # A3C's workers share CPU tensors (Hogwild): it runs on the CPU whatever --device the PPO methods use.
@@ -366,6 +376,7 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
     spec = snake_of(cfg)
     res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
+               num_envs=cfg.num_envs,
                k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device)
     write_json(path, res)
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
@@ -475,7 +486,8 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
     local_dir = next((r.get("local_dir") for r in found.values() if r.get("local_dir")), None)
     return CompareConfig(budget=first["budget"], eval_every=first["eval_every"], eval_episodes=first["eval_episodes"],
                          seeds=tuple(ss), methods=tuple(ms), quick=bool(first.get("quick")),
-                         folds=first.get("folds", 2), local_dir=local_dir if "reuse_pretrained" in ms else None)
+                         folds=first.get("folds", 2), local_dir=local_dir if "reuse_pretrained" in ms else None,
+                         num_envs=first.get("num_envs"))
 
 
 def _load_runs(out: str, cfg: CompareConfig) -> dict:

@@ -322,3 +322,24 @@ def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
     assert capsys.readouterr().out.count("done before") == 3
     assert main(["compare", "--quick", "--budget", "100", "--methods", "reuse", "--out", out]) == 2
     assert "--budget: got 100, allowed: more than layer 1's 768 steps" in capsys.readouterr().err
+
+
+def test_num_envs_sets_every_ppo_method_and_keys_the_finished_runs(tmp_path, capsys):
+    """--num-envs N: layer 1, layer 2 and flat PPO all train N worlds (their saved presets say so, and layer 2
+    starts where layer 1's iterations x N worlds x steps end); a rerun with another N does not reuse the runs."""
+    out = str(tmp_path / "cmp")
+    argv = ["compare", "--quick", "--methods", "reuse:1", "flat", "--num-envs", "8", "--out", out]
+    assert main(argv) == 0
+    for sub in ("reuse_l1_1/seed0/local", "reuse_l1_1/seed0/global", "flat/seed0"):
+        assert json.load(open(os.path.join(out, sub, "config.json")))["preset"]["num_envs"] == 8, sub
+    layer2 = [int(r["env_steps"]) for r in _read(os.path.join(out, "curves.csv")) if r["phase"] == "layer 2"]
+    assert layer2[0] == 1 * 8 * 24
+    assert json.load(open(os.path.join(out, "flat", "seed0", "curve.json")))["num_envs"] == 8
+    capsys.readouterr()
+    assert main(["compare", "--quick", "--methods", "flat", "--num-envs", "12", "--out", out]) == 0
+    assert "done before" not in capsys.readouterr().out
+    assert json.load(open(os.path.join(out, "flat", "seed0", "config.json")))["preset"]["num_envs"] == 12
+    with pytest.raises(SystemExit):
+        main(["compare", "--num-envs", "0", "--out", out])
+    assert "--num-envs: got 0, allowed: an integer >= 1" in capsys.readouterr().err
+    assert main(["compare", "--report-only", "--num-envs", "8", "--out", out]) == 2
