@@ -566,13 +566,16 @@ def report(out: str, cfg: CompareConfig, say=print) -> dict:
 
 def _ratio(summary: dict, budget: int, reuse_key: str = "reuse") -> dict | None:
     """steps_flat / steps_reuse to the target (IQMs over seeds); a lower bound when flat PPO did not reach it on
-    every seed (those seeds count at the budget); None when the reuse method did not."""
+    every seed (those seeds count at the budget); None when the reuse method did not; value None (unbounded) when
+    the reuse method was at the target at step 0."""
     ms = summary["methods"]
     if reuse_key not in ms or "flat" not in ms:
         return None
     reuse, flat = ms[reuse_key]["steps_to_target"], ms["flat"]["steps_to_target"]
     if reuse["iqm"] is None or reuse["censored"] or flat["iqm"] is None:
         return None
+    if reuse["iqm"] == 0:  # at the target from its first evaluation (a trained local policy at theta = 0)
+        return {"value": None, "kind": f"unbounded ({reuse_key} at the target at step 0, on every seed)"}
     if flat["censored"]:
         return {"value": flat["iqm"] / reuse["iqm"],
                 "kind": f"lower bound (flat PPO did not reach the target on {flat['censored']} of {flat['n']} seeds "
@@ -614,7 +617,9 @@ def format_table(summary: dict) -> str:
                  "mean [95 % bootstrap interval] over seeds (with fewer than 4 seeds the IQM is the mean); "
                  "≥: a lower bound, seeds that never reached X counted at the budget.")
     for m, ratio in summary.get("ratio_flat_over_reuse", {}).items():
-        if ratio:
+        if ratio and ratio["value"] is None:
+            lines.append(f"\nsteps_flat / steps_{m} to {pct} %: {ratio['kind']}")
+        elif ratio:
             lines.append(f"\nsteps_flat / steps_{m} to {pct} % (IQMs) = {ratio['value']:.2f} ({ratio['kind']})")
         else:
             lines.append(f"\nsteps_flat / steps_{m}: not defined ({m} did not reach {pct} % on every seed, or no "
@@ -681,7 +686,8 @@ def format_scaling_table(rows: list[dict]) -> str:
              "|---|---:|---:|---:|---:|---:|---|---:|---:|"]
     for r in rows:
         ratio = r["ratio_flat_over_this"]
-        rtxt = "-" if not ratio else f"{'≥ ' if ratio['kind'] != 'measured' else ''}{ratio['value']:.2f}"
+        rtxt = ("-" if not ratio else "∞ (at 90 % at step 0)" if ratio["value"] is None
+                else f"{'≥ ' if ratio['kind'] != 'measured' else ''}{ratio['value']:.2f}")
         lines.append(f"| {r['method']} | {r['dof']} | {r['seeds']} | {r['budget'] / 1e6:.2f}M | "
                      f"{format_estimate(r['to_low_target'], 1e6, 'M')} | {format_estimate(r['to_target'], 1e6, 'M')}"
                      f" | {_per_seed(r['to_target'])} | {r['step_resolution'] / 1e6:.3f}M | {rtxt} |")

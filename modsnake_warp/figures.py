@@ -125,6 +125,11 @@ def plot_scaling(path: str, rows: list[dict], targets) -> None:
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(targets), figsize=(5.0 * len(targets), 4.2), dpi=120, sharey=True)
     key = {targets[0]: "to_low_target", targets[-1]: "to_target"}
+    # A method at the target from step 0 (a trained fold policy at theta = 0) has no place on a log axis: it is
+    # drawn at a floor below every other value, as a filled down-triangle.
+    positive = [v for r in rows for k in key.values() for v in (r[k]["iqm"], r[k]["ci95"][0]) if v]
+    floor = 0.3 * min(positive + [r["step_resolution"] for r in rows if r["step_resolution"]] or [1.0])
+    at_zero_drawn = False
     for ax, rate in zip(np.atleast_1d(axes), targets):
         for m in dict.fromkeys(r["method"] for r in rows):
             mine = sorted((r for r in rows if r["method"] == m), key=lambda r: r["dof"])
@@ -135,9 +140,15 @@ def plot_scaling(path: str, rows: list[dict], targets) -> None:
             lo = np.array([e["ci95"][0] for e in est], float)
             hi = np.array([e["ci95"][1] for e in est], float)
             censored = np.array([e["censored"] > 0 for e in est])
+            at_zero = y <= 0
+            y, lo, hi = np.maximum(y, floor), np.maximum(lo, floor), np.maximum(hi, floor)
             ax.plot(dof, y, color=color, ls=ls, lw=1.2, label=label)
-            ax.errorbar(dof[~censored], y[~censored], yerr=[y[~censored] - lo[~censored], hi[~censored] - y[~censored]],
-                        fmt="o", color=color, capsize=3, ms=5)
+            if at_zero.any():
+                ax.plot(dof[at_zero], y[at_zero], "v", color=color, ms=9)
+                at_zero_drawn = True
+            censored &= ~at_zero
+            ok = ~censored & ~at_zero
+            ax.errorbar(dof[ok], y[ok], yerr=[y[ok] - lo[ok], hi[ok] - y[ok]], fmt="o", color=color, capsize=3, ms=5)
             if censored.any():
                 ax.plot(dof[censored], y[censored], "^", mfc="none", color=color, ms=9)
         for r in rows:  # the budget of every comparison: where a method that never got there is drawn
@@ -147,6 +158,8 @@ def plot_scaling(path: str, rows: list[dict], targets) -> None:
         ax.set_title(f"to {100 * rate:.0f} % held-out success", fontsize=9)
     np.atleast_1d(axes)[0].plot([], [], "^", mfc="none", color="k", label="lower bound (seeds at budget)")
     np.atleast_1d(axes)[0].plot([], [], color="0.5", lw=2, label="budget")
+    if at_zero_drawn:
+        np.atleast_1d(axes)[0].plot([], [], "v", color="k", label="at the target at step 0 (drawn at the floor)")
     res = max(r["step_resolution"] for r in rows)
     _finish(plt, fig, axes, path, "env steps to the target against the snake's DOF (IQM over seeds, 95 % "
             f"bootstrap interval); step resolution up to {res / 1e6:.3g}M", "environment control steps", xlabel="degrees of freedom (n folds x k joints)")

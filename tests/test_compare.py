@@ -343,3 +343,22 @@ def test_num_envs_sets_every_ppo_method_and_keys_the_finished_runs(tmp_path, cap
         main(["compare", "--num-envs", "0", "--out", out])
     assert "--num-envs: got 0, allowed: an integer >= 1" in capsys.readouterr().err
     assert main(["compare", "--report-only", "--num-envs", "8", "--out", out]) == 2
+
+
+def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):
+    """A trained fold policy can put reuse_pretrained at 90 % before any layer-2 step: steps_flat / steps is
+    unbounded (not a division by zero), the tables say so and the scaling figure still draws."""
+    d = str(tmp_path / "n2")
+    for s in range(2):
+        _write_run(d, "reuse_pretrained", s, [(0, 0.95), (500, 0.98), (1000, 0.98)], local_dir="/x")
+        _write_run(d, "flat", s, [(0, 0.0), (400, 0.92), (1000, 0.97)])
+    summary = report(d, discover(d), print)
+    assert summary["methods"]["reuse_pretrained"]["steps_to_target"]["iqm"] == 0
+    assert summary["ratio_flat_over_reuse"]["reuse_pretrained"]["value"] is None
+    assert "unbounded" in summary["ratio_flat_over_reuse"]["reuse_pretrained"]["kind"]
+    assert "steps_flat / steps_reuse_pretrained to 90 %: unbounded" in capsys.readouterr().out
+    res = scaling_report([d], str(tmp_path / "scaling"), print)
+    assert {r["method"] for r in res["rows"]} == {"reuse_pretrained", "flat"}
+    assert "| reuse_pretrained | 12 | 2 |" in capsys.readouterr().out
+    with open(tmp_path / "scaling" / "scaling.png", "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
