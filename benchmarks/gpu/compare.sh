@@ -6,7 +6,9 @@
 # Run in the background:
 #   setsid bash benchmarks/gpu/compare.sh > /tmp/cmp/compare.log 2>&1 &
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md) and the trained fold
-# policy at $LOCAL (default runs/gpu_local_servo of the checkout). $R/status says what finished and how.
+# policy at $LOCAL (default runs/gpu_local_servo of the checkout). $R/status says what finished and how. Poll
+# with `bash benchmarks/gpu/poll.sh $R` in every call: it packs the results so far into $OUT (a machine was lost
+# once with every run but two finished and nothing brought back: docs/gpu/compare_h100_lost_lease.txt).
 # Measured on an H100 host (16 cores): 4 layer-2 runs of 4096 worlds side by side ran 142k steps/s each; 21
 # compare processes of the CPU presets' 1024 worlds ran 8k each (CPU-bound launches): about 12 processes at once.
 set -u
