@@ -32,6 +32,12 @@ class Anchor(IntEnum):
     put in the world while the folds below move, instead of swinging with their tips as the other anchors do."""
 
 
+# The anchor codes as the kernels see them (Warp kernels take module constants, not the enum).
+ANCHOR_NONE = wp.constant(int(Anchor.NONE))
+ANCHOR_SPLIT = wp.constant(int(Anchor.SPLIT))
+ANCHOR_ELBOW = wp.constant(int(Anchor.ELBOW))
+ANCHOR_PLAN = wp.constant(int(Anchor.PLAN))
+
 #: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
 DEFAULT_SEGMENT = 0.4
 
@@ -102,8 +108,8 @@ def decode_theta(
     residual: wp.array[float],
 ):
     """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
-    anchor + subgoal_scale * theta[0:3] (anchor_goal 0: the origin; 1: the world goal seen from fold i;
-    2: 1/(n-i) of the way to it; 3: "elbow", see elbow_anchor; pulled inside the fold's reach), or for 4 ("plan")
+    anchor + subgoal_scale * theta[0:3] (anchor_goal an Anchor code: NONE the origin; GOAL the world goal seen
+    from fold i; SPLIT 1/(n-i) of the way to it; ELBOW see elbow_anchor; pulled inside the fold's reach), or for PLAN
     fold i's waypoint chained from the mount (see Anchor.PLAN); gain [W, n] = 1 + gain_scale * theta[3];
     residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
@@ -113,7 +119,7 @@ def decode_theta(
     for p in range(P):
         theta[t0 + p] = clean_theta(raw_theta[t0 + p])
     offset = subgoal_scale * wp.vec3(theta[t0], theta[t0 + 1], theta[t0 + 2])
-    if anchor_goal == 4:
+    if anchor_goal == ANCHOR_PLAN:
         # "plan": chain the waypoints from the mount in its own frame (this thread redoes the folds below it:
         # n is small), then see this fold's from its current base.
         mount = fold_base[env, 0]
@@ -129,14 +135,14 @@ def decode_theta(
                                                              wp.transform_point(mount, w)), reach)
     else:
         anchor = wp.vec3(0.0)
-        if anchor_goal != 0:
+        if anchor_goal != ANCHOR_NONE:
             anchor = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
             m = float(n - fold)
-            if anchor_goal == 2:
+            if anchor_goal == ANCHOR_SPLIT:
                 # "split": share the way among the folds still ahead (this one included): a fold sent its full
                 # length leaves the next one a goal near its own base, the local policy's hardest case.
                 anchor = anchor / m
-            elif anchor_goal == 3:
+            elif anchor_goal == ANCHOR_ELBOW:
                 # "elbow": segments of at least `segment` (where the local policy is surest); a goal closer than
                 # m segments gets a zig-zag toward the fold's own forward axis (see elbow_anchor).
                 anchor = elbow_anchor(anchor, m, segment)
