@@ -226,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--local-iterations", type=positive_int("--local-iterations"), default=None,
                     help="layer-1 PPO iterations of the reuse method (default: the local preset's)")
     cp.add_argument("--num-envs", type=positive_int("--num-envs"), default=None,
-                    help="worlds of every PPO method (default: each preset's, 1024; 4096 suits a GPU); A3C keeps its own")
+                    help="worlds of every PPO method (default: each preset's, 1024, or 16 with --quick; 4096 suits a GPU); "
+                         "A3C keeps its own")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")

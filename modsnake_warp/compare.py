@@ -54,6 +54,14 @@ QUICK_A3C = {"eval_episodes": 16, "a3c": {"worlds_per_worker": 8, "hidden": [32,
 QUICK_COMPARE = {"budget": 3000, "eval_every": 1000, "eval_episodes": 16, "seeds": (0,)}
 #: Fields that must agree for a finished run to be reused, or for runs to be reported together.
 RUN_FIELDS = ("budget", "eval_every", "eval_episodes", "quick", "folds", "num_envs")
+#: Fields a method does not use, so its finished runs match whatever they are (A3C keeps its workers' worlds).
+UNUSED_FIELDS = {"a3c": ("num_envs",)}
+
+
+def _fields_of(method: str) -> tuple[str, ...]:
+    """The RUN_FIELDS that ``method`` (a name such as "reuse:100") is keyed by."""
+    unused = UNUSED_FIELDS.get(split_method(method)[0], ())
+    return tuple(f for f in RUN_FIELDS if f not in unused)
 
 
 @dataclass(kw_only=True)
@@ -80,7 +88,9 @@ class CompareConfig:
         v.int_at_least("--eval-episodes", self.eval_episodes, 1)
         v.int_at_least("--folds", self.folds, 1)
         if self.num_envs is not None:
-            v.int_at_least("--num-envs", self.num_envs, 1)
+            from .train.presets import MAX_WORLDS
+
+            v.int_in_range("--num-envs", self.num_envs, 1, MAX_WORLDS)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
         bad = [m for m in self.methods if not _valid_method(m)]
@@ -346,7 +356,7 @@ RUNNERS = {**{e.compare_method: _runner_of(e) for e in STAGES.values() if e.comp
 
 def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
     """Whether a finished run's curve.json was made with ``cfg`` (runs from before --folds are 2-fold)."""
-    if any(done.get(k, 2 if k == "folds" else None) != getattr(cfg, k) for k in RUN_FIELDS):
+    if any(done.get(k, 2 if k == "folds" else None) != getattr(cfg, k) for k in _fields_of(base)):
         return False
     if base == "reuse":
         return done.get("local_iterations") == cfg.local_iterations
@@ -376,7 +386,7 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
     spec = snake_of(cfg)
     res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
-               num_envs=cfg.num_envs,
+               num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None,
                k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device)
     write_json(path, res)
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
@@ -473,7 +483,8 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
         raise ConfigError(f"--methods/--seeds: none of {out}'s runs match, allowed: a method and seed it holds")
     first = next(iter(found.values()))
     for field in RUN_FIELDS:
-        values = sorted({json.dumps(r.get(field, 2 if field == "folds" else None)) for r in found.values()})
+        values = sorted({json.dumps(r.get(field, 2 if field == "folds" else None)) for (m, _), r in found.items()
+                         if field in _fields_of(m)})
         if len(values) > 1:
             raise ConfigError(f"--report-only: the runs in {out} differ in {field} ({', '.join(values)}), allowed: "
                               "one comparison per directory (or pick runs with --methods / --seeds)")
@@ -487,7 +498,8 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
     return CompareConfig(budget=first["budget"], eval_every=first["eval_every"], eval_episodes=first["eval_episodes"],
                          seeds=tuple(ss), methods=tuple(ms), quick=bool(first.get("quick")),
                          folds=first.get("folds", 2), local_dir=local_dir if "reuse_pretrained" in ms else None,
-                         num_envs=first.get("num_envs"))
+                         num_envs=next((r.get("num_envs") for (m, _), r in found.items()
+                                        if "num_envs" in _fields_of(m)), None))
 
 
 def _load_runs(out: str, cfg: CompareConfig) -> dict:
@@ -575,7 +587,8 @@ def _ratio(summary: dict, budget: int, reuse_key: str = "reuse") -> dict | None:
     if reuse["iqm"] is None or reuse["censored"] or flat["iqm"] is None:
         return None
     if reuse["iqm"] == 0:  # at the target from its first evaluation (a trained local policy at theta = 0)
-        return {"value": None, "kind": f"unbounded ({reuse_key} at the target at step 0, on every seed)"}
+        return {"value": None, "kind": f"unbounded (the IQM of {reuse_key}'s steps to the target is 0: at the "
+                                       "target from its first evaluation)"}
     if flat["censored"]:
         return {"value": flat["iqm"] / reuse["iqm"],
                 "kind": f"lower bound (flat PPO did not reach the target on {flat['censored']} of {flat['n']} seeds "
@@ -686,7 +699,7 @@ def format_scaling_table(rows: list[dict]) -> str:
              "|---|---:|---:|---:|---:|---:|---|---:|---:|"]
     for r in rows:
         ratio = r["ratio_flat_over_this"]
-        rtxt = ("-" if not ratio else "∞ (at 90 % at step 0)" if ratio["value"] is None
+        rtxt = ("-" if not ratio else f"∞ (at {round(100 * TARGET)} % at step 0)" if ratio["value"] is None
                 else f"{'≥ ' if ratio['kind'] != 'measured' else ''}{ratio['value']:.2f}")
         lines.append(f"| {r['method']} | {r['dof']} | {r['seeds']} | {r['budget'] / 1e6:.2f}M | "
                      f"{format_estimate(r['to_low_target'], 1e6, 'M')} | {format_estimate(r['to_target'], 1e6, 'M')}"

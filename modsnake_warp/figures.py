@@ -121,7 +121,8 @@ def plot_rewards(path: str, runs: dict, cfg) -> None:
 def plot_scaling(path: str, rows: list[dict], targets) -> None:
     """Env steps to each success target (one panel per target) against DOF, one line per method: the IQM over
     seeds with its 95 % bootstrap interval; hollow triangles are lower bounds (some seeds never reached the
-    target and count at the budget), a grey bar marks each comparison's budget."""
+    target and count at the budget), filled down-triangles at a floor below every other value are methods at the
+    target at step 0 (no place on a log axis), a grey bar marks each comparison's budget."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(targets), figsize=(5.0 * len(targets), 4.2), dpi=120, sharey=True)
     key = {targets[0]: "to_low_target", targets[-1]: "to_target"}

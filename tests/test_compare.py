@@ -335,6 +335,7 @@ def test_num_envs_sets_every_ppo_method_and_keys_the_finished_runs(tmp_path, cap
     layer2 = [int(r["env_steps"]) for r in _read(os.path.join(out, "curves.csv")) if r["phase"] == "layer 2"]
     assert layer2[0] == 1 * 8 * 24
     assert json.load(open(os.path.join(out, "flat", "seed0", "curve.json")))["num_envs"] == 8
+    assert discover(out).num_envs == 8  # read back for --report-only
     capsys.readouterr()
     assert main(["compare", "--quick", "--methods", "flat", "--num-envs", "12", "--out", out]) == 0
     assert "done before" not in capsys.readouterr().out
@@ -343,6 +344,25 @@ def test_num_envs_sets_every_ppo_method_and_keys_the_finished_runs(tmp_path, cap
         main(["compare", "--num-envs", "0", "--out", out])
     assert "--num-envs: got 0, allowed: an integer >= 1" in capsys.readouterr().err
     assert main(["compare", "--report-only", "--num-envs", "8", "--out", out]) == 2
+    assert "--num-envs: not with --report-only" in capsys.readouterr().err
+    assert main(["compare", "--num-envs", "2000000", "--out", out]) == 2  # refused before any child starts
+    assert "--num-envs: got 2000000" in capsys.readouterr().err
+
+
+def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):
+    """A3C keeps its workers' worlds: its finished runs match any --num-envs (no hours of CPU retraining), and a
+    directory with CPU A3C runs beside 4096-world PPO runs reports as one comparison."""
+    d = str(tmp_path / "mix")
+    for s in range(2):
+        _write_run(d, "a3c", s, [(0, 0.0), (1000, 0.5)], num_envs=None)
+        _write_run(d, "flat", s, [(0, 0.0), (1000, 0.95)], num_envs=4096)
+    got = discover(d)
+    assert got.num_envs == 4096 and set(got.methods) == {"a3c", "flat"}
+    a3c = json.load(open(os.path.join(d, "a3c", "seed0", "curve.json")))
+    flat = json.load(open(os.path.join(d, "flat", "seed0", "curve.json")))
+    assert cmp._same_run(a3c, got, "a3c") and cmp._same_run(flat, got, "flat")
+    other = cmp.CompareConfig(**{**vars(got), "num_envs": 1024})
+    assert cmp._same_run(a3c, other, "a3c") and not cmp._same_run(flat, other, "flat")
 
 
 def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):
@@ -360,5 +380,6 @@ def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, c
     res = scaling_report([d], str(tmp_path / "scaling"), print)
     assert {r["method"] for r in res["rows"]} == {"reuse_pretrained", "flat"}
     assert "| reuse_pretrained | 12 | 2 |" in capsys.readouterr().out
+    assert "∞ (at 90 % at step 0)" in open(tmp_path / "scaling" / "scaling.md").read()
     with open(tmp_path / "scaling" / "scaling.png", "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
