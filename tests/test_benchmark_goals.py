@@ -20,7 +20,8 @@ def _load(name):
     return mod
 
 
-@pytest.mark.parametrize("name, argv", [("zero_theta", ["--local", "runs/local"]), ("theta_ablation", ["runs/g"])])
+@pytest.mark.parametrize("name, argv", [("zero_theta", ["--local", "runs/local"]), ("theta_ablation", ["runs/g"]),
+                                        ("miss_distances", ["--policy", "runs/g"])])
 def test_design_scripts_default_to_the_validation_goals(name, argv):
     mod = _load(name)
     goals = _load("design_goals")
@@ -41,3 +42,14 @@ def test_no_benchmark_script_picks_the_held_out_goals_itself():
         assert "HELD_OUT_SEED" not in text, path
         if "run_episodes" in text or "evaluate_policy_dir" in text:
             assert "add_goals_flag(" in text and "goal_seed(" in text, path
+
+
+def test_miss_summary_counts_near_misses_and_diverged_episodes():
+    """Hand-counted: 10 episodes at a 2 cm threshold, 4 successes; misses at 2, 3, 3.9, 5, 10 cm and one diverged
+    (inf); near misses (below 4 cm): 3 of 6."""
+    mod = _load("miss_distances")
+    d = [0.001, 0.005, 0.01, 0.0199, 0.02, 0.03, 0.039, 0.05, 0.1, float("inf")]
+    r = mod.miss_summary(d, 0.02)
+    assert (r["episodes"], r["misses"], r["diverged"]) == (10, 6, 1) and r["success_rate"] == pytest.approx(0.4)
+    assert r["misses_within_twice_threshold"] == pytest.approx(0.5)
+    assert r["miss_distance_quantiles_m"]["50"] == pytest.approx(0.039)  # of the 5 finite misses
