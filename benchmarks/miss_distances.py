@@ -52,6 +52,9 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from modsnake_warp.evaluate import evaluate_policy_dir
     from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.runtime import setup_runtime
+
+    args.device = setup_runtime(args.device)  # quiet Warp: stdout is the JSON
 
     seed = goal_seed(args.goals)
     res = {"goals": args.goals, "goal_seed": seed, "policies": {}}
