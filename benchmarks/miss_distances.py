@@ -51,7 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from modsnake_warp.evaluate import evaluate_policy_dir
-    from modsnake_warp.policy_io import load_policy_dir
     from modsnake_warp.runtime import setup_runtime
 
     args.device = setup_runtime(args.device)  # quiet Warp: stdout is the JSON
@@ -59,8 +58,8 @@ def main(argv=None) -> int:
     seed = goal_seed(args.goals)
     res = {"goals": args.goals, "goal_seed": seed, "policies": {}}
     for path in args.policy:
-        threshold = load_policy_dir(path, args.device).reach.success_threshold
         r = evaluate_policy_dir(path, args.episodes, seed, args.device)
+        threshold = r["success_threshold_m"]  # the task the policy was trained on
         res["policies"][path] = {**miss_summary(r["final_distance_m"], threshold), "success_threshold_m": threshold,
                                  "success_by_goal_distance": r["success_by_goal_distance"]}
     text = json.dumps(res, indent=1)
