@@ -175,6 +175,10 @@ def snake_of(cfg: CompareConfig):
     return SnakeSpec.from_dict({**load_preset("flat")["spec"], "n": cfg.folds})
 
 
+def _spec_overrides(cfg: CompareConfig) -> dict:
+    return {"spec": {"n": cfg.folds}}
+
+
 def _local_overrides(cfg: CompareConfig) -> dict:
     """Layer 1's preset overrides (the fold is the snake's, so no spec): --quick's small runs, then --num-envs
     (which wins over --quick's worlds). A3C keeps its own workers' worlds."""
@@ -183,7 +187,7 @@ def _local_overrides(cfg: CompareConfig) -> dict:
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
     """Preset overrides of the n-fold PPO stages (layer 2, flat PPO): layer 1's and the snake's folds."""
-    return {**_local_overrides(cfg), "spec": {"n": cfg.folds}}
+    return {**_local_overrides(cfg), **_spec_overrides(cfg)}
 
 
 # ---------------------------------------------------------------------- one run per method
@@ -331,7 +335,7 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     if cap < chunk:
         raise ConfigError(f"--budget: {cfg.budget} steps leave no room for A3C's {ac.workers} workers x one rollout "
                           f"({chunk} steps each), allowed: a larger --budget")
-    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": {**a3c, "total_env_steps": cap}, "spec": {"n": cfg.folds}}
+    overrides = {**(QUICK_A3C if cfg.quick else {}), "a3c": {**a3c, "total_env_steps": cap}, **_spec_overrides(cfg)}
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="A3C")
     say(f"[compare] a3c seed {seed}: {cfg.budget} steps -> {out}")
     # A3C's workers share CPU tensors (Hogwild): it runs on the CPU whatever --device the PPO methods use.
