@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Issue #14 §3 on the device machine: `modsnake compare --folds N --num-envs 4096` for n = 2, 4 (three seeds) and
-# 8 (one seed): reuse over a trained fold policy (layer 2 only) and flat PPO, on the GPU; beside them a layer-2
-# run of §2 on 6 folds (validation goals choose its checkpoint). Reuse from scratch and A3C are not run here
-# (layer 1 is the same for every n; A3C's Hogwild workers are CPU processes).
+# 8 (one seed): reuse from scratch (layer 1 for $L1 iterations of 4096 worlds, then layer 2, all in the budget),
+# reuse over a trained fold policy (layer 2 only) and flat PPO, on the GPU. A3C is not run here (its Hogwild
+# workers are CPU processes).
 # Run in the background:
 #   setsid bash benchmarks/gpu/compare.sh > /tmp/cmp/compare.log 2>&1 &
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md) and the trained fold
@@ -18,6 +18,9 @@ LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}  # worlds of every PPO run
 B2=${B2:-15000000}; B4=${B4:-35000000}; B8=${B8:-30000000}  # env-step budgets per method and seed
+# layer-1 iterations of reuse from scratch: 60 of 4096 worlds = 5.9M steps, where the 500-iteration fold policy
+# that reuse_pretrained reuses was at 98.4 % on validation goals (runs/gpu_local_servo/metrics.json)
+L1=${L1:-60}
 mkdir -p "$R"
 R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)  # absolute: the runs start from /tmp
 : > "$R/status"
@@ -29,17 +32,15 @@ run() {  # run NAME LIMIT CMD...: in the background, its log and exit code under
   echo "== $name start $(date +%T)" >> "$R/status"
   ( timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status" ) &
 }
-C="--device $DEV --num-envs $W --methods reuse_pretrained flat --local $LOCAL"
+C="--device $DEV --num-envs $W --methods reuse:$L1 reuse_pretrained flat --local $LOCAL"
 
 # 0. a smoke comparison compiles every CUDA module the runs share, once, before they start side by side
-run warm 900 $M compare --quick --device $DEV --methods reuse_pretrained flat --local $LOCAL --out "$R/warm"
+run warm 900 $M compare --quick --device $DEV --methods reuse reuse_pretrained flat --local $LOCAL --out "$R/warm"
 wait
 
-# 1. the comparisons (each child logs under its --out/logs) and the 6-fold layer-2 run
-run c4 1800 $M compare --folds 4 --budget "$B4" --eval-every 2000000 $C --seeds 0 1 2 --jobs 6 --out "$R/c4"
-run c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 3 --out "$R/c2"
-run c8 1800 $M compare --folds 8 --budget "$B8" --eval-every 2000000 $C --seeds 0 --jobs 2 --out "$R/c8"
-run p6 1800 $M train global --local "$LOCAL" --device $DEV --num-envs $W --set eval_every=25 --iterations 300 \
-  --set spec.n=6 --out "$R/p6"
+# 1. the comparisons (each child logs under its --out/logs): 16 processes at once (the host has 16 cores)
+run c4 1800 $M compare --folds 4 --budget "$B4" --eval-every 2000000 $C --seeds 0 1 2 --jobs 9 --out "$R/c4"
+run c8 1800 $M compare --folds 8 --budget "$B8" --eval-every 2000000 $C --seeds 0 --jobs 3 --out "$R/c8"
+run c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 4 --out "$R/c2"
 wait
 echo "== all done $(date +%T)" >> "$R/status"
