@@ -58,6 +58,11 @@ RUN_FIELDS = ("budget", "eval_every", "eval_episodes", "quick", "folds", "num_en
 UNUSED_FIELDS = {"a3c": ("num_envs",)}
 
 
+def _recorded(run: dict, field: str):
+    """``field`` of a finished run's curve.json (a RUN_FIELDS name); runs from before --folds are 2-fold."""
+    return run.get(field, 2 if field == "folds" else None)
+
+
 def _fields_of(method: str) -> tuple[str, ...]:
     """The RUN_FIELDS that ``method`` (a name such as "reuse:100") is keyed by."""
     unused = UNUSED_FIELDS.get(split_method(method)[0], ())
@@ -360,7 +365,7 @@ RUNNERS = {**{e.compare_method: _runner_of(e) for e in STAGES.values() if e.comp
 
 def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
     """Whether a finished run's curve.json was made with ``cfg`` (runs from before --folds are 2-fold)."""
-    if any(done.get(k, 2 if k == "folds" else None) != getattr(cfg, k) for k in _fields_of(base)):
+    if any(_recorded(done, k) != getattr(cfg, k) for k in _fields_of(base)):
         return False
     if base == "reuse":
         return done.get("local_iterations") == cfg.local_iterations
@@ -487,7 +492,7 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
         raise ConfigError(f"--methods/--seeds: none of {out}'s runs match, allowed: a method and seed it holds")
     first = next(iter(found.values()))
     for field in RUN_FIELDS:
-        values = sorted({json.dumps(r.get(field, 2 if field == "folds" else None)) for (m, _), r in found.items()
+        values = sorted({json.dumps(_recorded(r, field)) for (m, _), r in found.items()
                          if field in _fields_of(m)})
         if len(values) > 1:
             raise ConfigError(f"--report-only: the runs in {out} differ in {field} ({', '.join(values)}), allowed: "
@@ -501,7 +506,7 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
     local_dir = next((r.get("local_dir") for r in found.values() if r.get("local_dir")), None)
     return CompareConfig(budget=first["budget"], eval_every=first["eval_every"], eval_episodes=first["eval_episodes"],
                          seeds=tuple(ss), methods=tuple(ms), quick=bool(first.get("quick")),
-                         folds=first.get("folds", 2), local_dir=local_dir if "reuse_pretrained" in ms else None,
+                         folds=_recorded(first, "folds"), local_dir=local_dir if "reuse_pretrained" in ms else None,
                          num_envs=next((r.get("num_envs") for (m, _), r in found.items()
                                         if "num_envs" in _fields_of(m)), None))
 
