@@ -37,6 +37,12 @@ def reset_reach_episodes(
     init_high: float,
     near_fraction: float,
     near_radius: float,
+    carried: int,
+    carrier_low: float,
+    carrier_high: float,
+    motion_amp: float,
+    motion_f_low: float,
+    motion_f_high: float,
     joint_X_p: wp.array[wp.transform],
     episode: wp.array[wp.int32],
     joint_q: wp.array[float],
@@ -47,12 +53,19 @@ def reset_reach_episodes(
     goal_world: wp.array[wp.vec3],
     action: wp.array[float],
     prev_action: wp.array[float],
+    carrier_wave: wp.array[wp.vec4],
 ):
     """done [W] -> for each done world: episode += 1, start pose q ~ U[init_low, init_high]^D at rest, and a
     goal at the chain's tip for joint angles ~ U[goal_low, goal_high]^D (D = len(axes), the world's whole
     chain): goal_in_base [W, 1] in the mount frame, goal_world [W] (mount = joint_X_p of the world's root).
     With probability near_fraction the goal is redrawn (up to 16 times) until it lies within near_radius of
-    the mount: a curriculum for the folded-back goals that uniform angles rarely produce."""
+    the reaching fold's base: a curriculum for the folded-back goals that uniform angles rarely produce.
+
+    carried > 0: the first ``carried`` joints are a carrier under the reaching fold. They start at angles
+    ~ U[carrier_low, carrier_high] (a second stream of the world's episode, so carried = 0 draws as before),
+    the goal is drawn for the remaining joints from that start, and carrier_wave [W*carried] gets each carrier
+    joint's (start angle, amplitude ~ U[-motion_amp, motion_amp], frequency ~ U[motion_f_low, motion_f_high]
+    Hz, phase ~ U[0, 2 pi)) for the env's scripted base motion."""
     env = wp.tid()
     if done[env] == 0:
         return
@@ -65,26 +78,43 @@ def reset_reach_episodes(
     if near_fraction > 0.0:
         if wp.randf(rng) < near_fraction:
             tries = 16
+    # The carrier's start pose and motion, and the reaching fold's base at that pose (the mount if none).
+    base = wp.transform_identity()
+    if carried > 0:
+        crng = world_stream(seed + 7919, env, ep)
+        for j in range(carried):
+            qc = wp.randf(crng, carrier_low, carrier_high)
+            amp = wp.randf(crng, -motion_amp, motion_amp)
+            freq = wp.randf(crng, motion_f_low, motion_f_high)
+            phase = wp.randf(crng, 0.0, 2.0 * wp.pi)
+            carrier_wave[env * carried + j] = wp.vec4(qc, amp, freq, phase)
+            base = base * wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis_vector(axes[j]), qc)) * step
     goal = wp.vec3(0.0)
     for t in range(tries):
-        T = wp.transform_identity()
-        for j in range(k):
+        T = base
+        for j in range(carried, k):
             qg = wp.randf(rng, goal_low, goal_high)
             T = T * wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis_vector(axes[j]), qg)) * step
         goal = wp.transform_get_translation(T)
-        if wp.length(goal) < near_radius:
+        if wp.length(goal - wp.transform_get_translation(base)) < near_radius:
             break
     goal_in_base[env, 0] = goal
     goal_world[env] = wp.transform_point(joint_X_p[env * k], goal)
     for j in range(k):
-        q = wp.randf(rng, init_low, init_high)
         i = env * k + j
+        if j < carried:
+            q = carrier_wave[env * carried + j][0]
+        else:
+            q = wp.randf(rng, init_low, init_high)
         joint_q[i] = q
         joint_qd[i] = 0.0
         command[i] = q
         joint_target[i] = q
         action[i] = 0.0
         prev_action[i] = 0.0
+
+
+_NO_CARRIER: dict[str, wp.array] = {}  # the unused carrier_wave input of resets without a carrier, per device
 
 
 def launch_reset_reach_episodes(
@@ -97,6 +127,8 @@ def launch_reset_reach_episodes(
     init_range: tuple[float, float],
     joint_X_p: wp.array,
     near: tuple[float, float] = (0.0, 0.0),
+    carrier: tuple[int, float, float] = (0, 0.0, 0.0),
+    motion: tuple[float, float, float] = (0.0, 0.0, 0.0),
     episode: wp.array,
     joint_q: wp.array,
     joint_qd: wp.array,
@@ -106,14 +138,26 @@ def launch_reset_reach_episodes(
     goal_world: wp.array,
     action: wp.array,
     prev_action: wp.array,
+    carrier_wave: wp.array | None = None,
     device=None,
 ) -> None:
     """Start a new episode in every world whose ``done`` flag is set (one serial chain of len(axes) per world);
-    ``near`` = (fraction, radius [m]) of the near-goal curriculum."""
+    ``near`` = (fraction, radius [m]) of the near-goal curriculum; ``carrier`` = (joints, low, high [rad]) of a
+    carrier under the reaching fold and ``motion`` = (amplitude [rad], lowest and highest frequency [Hz]) of its
+    scripted motion, written to ``carrier_wave`` [W*joints] vec4 (needed when joints > 0)."""
+    device = device or joint_q.device
+    if carrier_wave is None:
+        if carrier[0]:
+            raise ValueError("launch_reset_reach_episodes: carrier joints > 0 need a carrier_wave array")
+        key = str(device)
+        if key not in _NO_CARRIER:  # allocated once per device, not on every reset
+            _NO_CARRIER[key] = wp.zeros(1, dtype=wp.vec4, device=device)
+        carrier_wave = _NO_CARRIER[key]
     wp.launch(
         reset_reach_episodes,
         dim=done.shape[0],
-        inputs=[done, seed, axes, link_length, *goal_range, *init_range, *near, joint_X_p],
-        outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, goal_world, action, prev_action],
-        device=device or joint_q.device,
+        inputs=[done, seed, axes, link_length, *goal_range, *init_range, *near, *carrier, *motion, joint_X_p],
+        outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, goal_world, action, prev_action,
+                 carrier_wave],
+        device=device,
     )

@@ -19,6 +19,8 @@ REACH_UPPER_BOUNDS = {
     "near_goal_radius": 100.0,  # [m]
     "w_distance": 1.0e3, "w_proximity": 1.0e3, "w_progress": 1.0e3, "w_action_rate": 1.0e3,  # [-]
     "proximity_scale": 10.0,  # [m]
+    "base_motion": 1.5,  # [rad] (the joints' whole half-range)
+    "base_motion_s": 60.0,  # [s]
 }
 
 
@@ -42,6 +44,10 @@ class ReachConfig:
     proximity_scale: float = 0.01  # [m]
     w_progress: float = 0.0  # reward w * (previous distance - distance) [1/m]
     w_action_rate: float = 0.001  # reward -w * |a - a_prev|^2 [-]
+    base_motion: float = 0.0  # training only: the fold rides on the tip of a scripted carrier fold (random pose,
+    #                           every joint swinging up to this much, then back) instead of a grounded mount; the
+    #                           goal stays put in the world. 0 = grounded (see envs.carried_reach) [rad]
+    base_motion_s: float = 1.0  # the carrier's swing fades out linearly by this time of the episode [s]
 
     def __post_init__(self):
         self.validate()
@@ -62,12 +68,14 @@ class ReachConfig:
         for name in ("w_distance", "w_proximity", "w_progress", "w_action_rate"):
             v.non_negative(f"ReachConfig.{name}", getattr(self, name))
         v.positive("ReachConfig.proximity_scale", self.proximity_scale)
+        v.non_negative("ReachConfig.base_motion", self.base_motion)
+        v.positive("ReachConfig.base_motion_s", self.base_motion_s)
         for name, high in REACH_UPPER_BOUNDS.items():  # typos like episode_s=1e6 fail here, not hours later
             v.at_most(f"ReachConfig.{name}", getattr(self, name), high)
 
     def held_out(self) -> "ReachConfig":
-        """The same task without training-only curricula: what held-out evaluation runs."""
-        return dataclasses.replace(self, near_goal_fraction=0.0)
+        """The same task without training-only curricula (near goals, a moving base): what held-out evaluation runs."""
+        return dataclasses.replace(self, near_goal_fraction=0.0, base_motion=0.0)
 
     def episode_steps(self, control_hz: float) -> int:
         """Control steps per episode (at least 1)."""

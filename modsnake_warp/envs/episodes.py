@@ -20,6 +20,9 @@ if TYPE_CHECKING:
 #: A joint rate above this counts as diverged: drive targets slew at most SnakeSpec.max_target_rate (10 rad/s by
 #: default), so a healthy arm stays orders of magnitude below it; the next step of such a world is NaN. [rad/s]
 MAX_JOINT_RATE = 1.0e4
+#: Frequencies of a carrier's scripted swing (envs.carried_reach): slower than the fold's own 2 s reach, up to
+#: the few Hz at which folds under a stack of frozen fold policies were seen to swing (docs §13). [Hz]
+CARRIER_FREQUENCY_RANGE = (0.25, 1.5)
 
 
 def goal_and_init_ranges(spec, cfg) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -34,12 +37,15 @@ def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
     s = env.sim
     env.done_flags.copy_(mask)
     goal_range, init_range = goal_and_init_ranges(env.spec, env.cfg)
+    carried = env._carrier_joints
     launch_reset_reach_episodes(
         done=env._done, seed=env.seed, axes=env._axes, link_length=env.spec.link_length, goal_range=goal_range,
         init_range=init_range, joint_X_p=s.model.joint_X_p, near=(env.cfg.near_goal_fraction, env.cfg.near_goal_radius),
+        carrier=(carried, env.spec.target_low, env.spec.target_high),
+        motion=(env.cfg.base_motion, *CARRIER_FREQUENCY_RANGE) if carried else (0.0, 0.0, 0.0),
         episode=env._episode, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp, command=s.command_wp,
         joint_target=s.control.joint_target_q, goal_in_base=goal_in_mount, goal_world=env._goal_world,
-        action=env._action, prev_action=env._prev_action, device=s.device,
+        action=env._action, prev_action=env._prev_action, carrier_wave=env._carrier_wave, device=s.device,
     )
     s.refresh(mask)
 
@@ -61,6 +67,9 @@ class ReachEpisodes:
     _goal_world: wp.array
     sim: Sim
     spec: SnakeSpec
+    # A carrier under the reaching fold (envs.carried_reach): its joints and their per-world swing; none here.
+    _carrier_joints: int = 0
+    _carrier_wave: wp.array | None = None
     # Set here: the per-world divergence flags (allocated on the first step) and how many worlds diverged so far.
     _diverged: wp.array | None = None
     _diverged_t: torch.Tensor

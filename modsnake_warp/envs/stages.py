@@ -65,6 +65,10 @@ class Stage:
 
 
 def _local_env(env, spec, reach, config, num_envs, device, seed, local):
+    if reach.base_motion > 0:  # training on a moving base; held-out evaluation is grounded (held_out() clears it)
+        from .carried_reach import CarriedReachEnv
+
+        env = CarriedReachEnv
     return env(spec, reach, num_envs, device, seed=seed)
 
 
