@@ -2,7 +2,7 @@
 # Issue #14 §2's lead "train the fold on a moving base", on the device machine (one GPU):
 #   1. fold policies, 4096 worlds: the 99.3 % fold ($LOCAL) trained 150 iterations more on a grounded mount (the
 #      control), on a carrier swinging 0.15 rad and 0.3 rad (ReachConfig.base_motion), and one trained from scratch
-#      for 250 iterations at 0.3 rad; every one chosen on grounded validation goals, held-out at the end (grounded);
+#      for 200 iterations at 0.3 rad; every one chosen on grounded validation goals, held-out at the end (grounded);
 #   2. for each of them and $LOCAL itself: theta = 0 on 3, 4 and 6 folds (benchmarks/fold_settling.py, 300
 #      validation goals, CPU) and layer 2 on 4 folds (150 iterations of 4096 worlds, validation every 25).
 # Run in the background:  setsid bash benchmarks/gpu/moving_base.sh > /tmp/mb/mb.log 2>&1 &
@@ -12,37 +12,39 @@ REPO=$(cd "$(dirname "$0")/../.." && pwd)
 R=${R:-/tmp/mb}
 LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
-W=${W:-4096}; IT_FT=${IT_FT:-150}; IT_SCRATCH=${IT_SCRATCH:-250}; IT_G=${IT_G:-150}; EPISODES=${EPISODES:-300}
+W=${W:-4096}; IT_FT=${IT_FT:-150}; IT_SCRATCH=${IT_SCRATCH:-200}; IT_G=${IT_G:-150}; EPISODES=${EPISODES:-300}
 mkdir -p "$R"
 R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)
 : > "$R/status"
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
 M="python3 -m modsnake_warp.cli"
-run() {  # run NAME LIMIT CMD...: in the background, its log and exit code under $R
+job() {  # job NAME LIMIT CMD...: its log and exit code under $R
   local name=$1 limit=$2; shift 2
   echo "== $name start $(date +%T)" >> "$R/status"
-  ( timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status" ) &
+  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
 }
-finetune() {  # finetune NAME MOTION: 150 more iterations of $LOCAL's weights (its best checkpoint, iteration 340)
-  mkdir -p "$R/$1"; cp "$LOCAL/model_best.pt" "$R/$1/model.pt"
-  run "$1" 1200 $M train local --device $DEV --num-envs $W --iterations $IT_FT --resume --set eval_every=25 \
-    --set reach.base_motion="$2" --out "$R/$1"
-}
-cd "$REPO"
-finetune ft_grounded 0.0
-finetune ft_bm15 0.15
-finetune ft_bm30 0.3
-run scratch_bm30 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 \
-  --set reach.base_motion=0.3 --out "$R/scratch_bm30"
-wait
-for name in ref ft_grounded ft_bm15 ft_bm30 scratch_bm30; do
-  L="$R/$name"; [ "$name" = ref ] && L=$LOCAL
-  [ -f "$L/policy.pt" ] || continue
-  run "g4_$name" 900 $M train global --local "$L" --device $DEV --num-envs $W --iterations $IT_G \
-    --set eval_every=25 --set spec.n=4 --out "$R/g4_$name"
+stacks() {  # stacks NAME DIR: layer 2 on 4 folds (GPU) and theta = 0 on 3, 4, 6 folds (CPU) over fold policy DIR
+  [ -f "$2/policy.pt" ] || return
+  job "g4_$1" 900 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
+    --set eval_every=25 --set spec.n=4 --out "$R/g4_$1" &
   for n in 3 4 6; do
-    run "t0_${name}_n$n" 900 python3 benchmarks/fold_settling.py --local "$L" --folds $n --episodes $EPISODES
+    job "t0_$1_n$n" 900 python3 "$REPO/benchmarks/fold_settling.py" --local "$2" --folds $n --episodes $EPISODES &
   done
-done
+  wait
+}
+finetune() {  # finetune NAME MOTION: $IT_FT more iterations of $LOCAL's weights (its best checkpoint, iteration 340)
+  mkdir -p "$R/$1"; cp "$LOCAL/model_best.pt" "$R/$1/model.pt"
+  job "$1" 1200 $M train local --device $DEV --num-envs $W --iterations $IT_FT --resume --set eval_every=25 \
+    --set reach.base_motion="$2" --out "$R/$1"
+  stacks "$1" "$R/$1"
+}
+cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
+# each fold policy's stacks start as soon as it is trained
+stacks ref "$LOCAL" &
+finetune ft_grounded 0.0 &
+finetune ft_bm15 0.15 &
+finetune ft_bm30 0.3 &
+( job scratch_bm30 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 \
+    --set reach.base_motion=0.3 --out "$R/scratch_bm30"; stacks scratch_bm30 "$R/scratch_bm30" ) &
 wait
 echo "== all done $(date +%T)" >> "$R/status"
