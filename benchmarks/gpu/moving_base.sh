@@ -5,6 +5,9 @@
 #      for 200 iterations at 0.3 rad; every one chosen on grounded validation goals, held-out at the end (grounded);
 #   2. for each of them and $LOCAL itself: theta = 0 on 3, 4 and 6 folds (benchmarks/fold_settling.py, 300
 #      validation goals, CPU) and layer 2 on 4 folds (150 iterations of 4096 worlds, validation every 25).
+# PART=2 (R=/tmp/mb2): the follow-up, fold policies from scratch on a grounded mount (seeds 0, 1: the controls),
+# at 0.3 rad (seed 1) and at 0.6 rad (seed 0), each with its stacks; layer 2 over PART 1's scratch_bm30 fold 150
+# iterations more on 4 folds (in place) and 300 on 6.
 # Run in the background:  setsid bash benchmarks/gpu/moving_base.sh > /tmp/mb/mb.log 2>&1 &
 # (W, IT_FT, IT_SCRATCH, IT_G, EPISODES shrink it for a smoke run) and poll with `bash benchmarks/gpu/poll.sh /tmp/mb`. Expects /tmp/site as compare.sh does.
 set -u
@@ -39,12 +42,30 @@ finetune() {  # finetune NAME MOTION: $IT_FT more iterations of $LOCAL's weights
   stacks "$1" "$R/$1"
 }
 cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
+scratch() {  # scratch NAME SEED MOTION: a fold policy from scratch ($IT_SCRATCH iterations), then its stacks
+  job "$1" 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 --seed "$2" \
+    --set reach.base_motion="$3" --out "$R/$1"
+  stacks "$1" "$R/$1"
+}
+if [ "${PART:-1}" = 2 ]; then  # the follow-up: from-scratch controls and seeds, and layer 2 longer and on 6 folds
+  scratch scratch_grounded 0 0.0 &
+  scratch scratch_grounded_s1 1 0.0 &
+  scratch scratch_bm30_s1 1 0.3 &
+  scratch scratch_bm60 0 0.6 &
+  G=${G:-$R/../mb/g4_scratch_bm30}
+  [ -d "$G" ] && job g4_scratch_bm30_300 900 $M train global --local "$G/local" --device $DEV --num-envs $W \
+    --iterations 150 --resume --set eval_every=25 --set spec.n=4 --out "$G" &
+  [ -d "$G" ] && job g6_scratch_bm30 900 $M train global --local "$G/local" --device $DEV --num-envs $W \
+    --iterations 300 --set eval_every=25 --set spec.n=6 --out "$R/g6_scratch_bm30" &
+  wait
+  echo "== all done $(date +%T)" >> "$R/status"
+  exit 0
+fi
 # each fold policy's stacks start as soon as it is trained
 stacks ref "$LOCAL" &
 finetune ft_grounded 0.0 &
 finetune ft_bm15 0.15 &
 finetune ft_bm30 0.3 &
-( job scratch_bm30 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 \
-    --set reach.base_motion=0.3 --out "$R/scratch_bm30"; stacks scratch_bm30 "$R/scratch_bm30" ) &
+scratch scratch_bm30 0 0.3 &
 wait
 echo "== all done $(date +%T)" >> "$R/status"
