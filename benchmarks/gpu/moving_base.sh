@@ -61,6 +61,20 @@ if [ "${PART:-1}" = 2 ]; then  # the follow-up: from-scratch controls and seeds,
   echo "== all done $(date +%T)" >> "$R/status"
   exit 0
 fi
+if [ "${PART:-1}" = 3 ]; then  # R=/tmp/mb3: seed 1 at 0.6 rad, 0.9 rad, and 2 / 3 / 4 folds over PART 2's 0.6 rad fold
+  scratch scratch_bm60_s1 1 0.6 &
+  scratch scratch_bm90 0 0.9 &
+  F=${F:-$R/../mb2/scratch_bm60}; G4=$R/../mb2/g4_scratch_bm60
+  job g4_scratch_bm60_300 900 $M train global --local "$G4/local" --device $DEV --num-envs $W --iterations 150 \
+    --resume --set eval_every=25 --set spec.n=4 --out "$G4" &
+  for n in 2 3; do
+    job "g${n}_scratch_bm60" 900 $M train global --local "$F" --device $DEV --num-envs $W --iterations $IT_G \
+      --set eval_every=25 --set spec.n=$n --out "$R/g${n}_scratch_bm60" &
+  done
+  wait
+  echo "== all done $(date +%T)" >> "$R/status"
+  exit 0
+fi
 # each fold policy's stacks start as soon as it is trained
 stacks ref "$LOCAL" &
 finetune ft_grounded 0.0 &
