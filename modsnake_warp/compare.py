@@ -507,7 +507,7 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
     return CompareConfig(budget=first["budget"], eval_every=first["eval_every"], eval_episodes=first["eval_episodes"],
                          seeds=tuple(ss), methods=tuple(ms), quick=bool(first.get("quick")),
                          folds=_recorded(first, "folds"), local_dir=local_dir if "reuse_pretrained" in ms else None,
-                         num_envs=next((r.get("num_envs") for (m, _), r in found.items()
+                         num_envs=next((_recorded(r, "num_envs") for (m, _), r in found.items()
                                         if "num_envs" in _fields_of(m)), None))
 
 

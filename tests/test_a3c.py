@@ -84,3 +84,51 @@ def test_train_a3c_cli_writes_a_policy_that_evaluates(tmp_path, capsys):
     assert "--iterations: not used by a3c" in capsys.readouterr().err
     assert main(["train", "a3c", "--set", "a3c.workers=0", "--out", out]) == 2
     assert "A3CConfig.workers: got 0, allowed: an integer in [1, 64]" in capsys.readouterr().err
+
+
+def _start_workers_then_die(pid_file: str) -> None:
+    """In a child process: start A3C workers with a budget they cannot finish, note their pids, die at once."""
+    import multiprocessing
+    import os
+
+    spec, reach = SnakeSpec(), ReachConfig()
+    cfg = A3CConfig(workers=1, worlds_per_worker=4, n_steps=5, total_env_steps=10**9, hidden=(16, 16))
+
+    def die(shared, steps, reward):
+        if steps > 0:  # the workers run: record them and go the way a killed trainer goes (no cleanup)
+            with open(pid_file, "w") as f:
+                f.write(" ".join(str(p.pid) for p in multiprocessing.active_children()))
+            os._exit(0)
+
+    probe = FlatEnv(spec, reach, num_envs=1)
+    train_a3c(cfg, spec.to_dict(), reach.to_dict(), probe.obs_dim, probe.num_actions, on_progress=die, poll_s=0.1)
+
+
+def test_workers_of_a_killed_trainer_stop(tmp_path):
+    import multiprocessing
+    import os
+    import time
+
+    pid_file = str(tmp_path / "pids")
+    trainer = multiprocessing.get_context("spawn").Process(target=_start_workers_then_die, args=(pid_file,))
+    trainer.start()
+    trainer.join(120)
+    assert trainer.exitcode == 0 and os.path.exists(pid_file)
+    pids = [int(p) for p in open(pid_file).read().split()]
+    assert pids
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        with open(f"/proc/{pid}/stat") as f:  # an exited child of init may linger as a zombie for a moment
+            return f.read().split(")")[-1].split()[0] != "Z"
+
+    deadline = time.time() + 60
+    while any(alive(p) for p in pids) and time.time() < deadline:
+        time.sleep(0.2)
+    left = [p for p in pids if alive(p)]
+    for p in left:
+        os.kill(p, 9)
+    assert not left, f"A3C workers {left} outlived their trainer"

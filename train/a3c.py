@@ -10,6 +10,7 @@ counter; every worker stops when the budget is spent.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -162,7 +163,9 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
     local = ActorCritic(env.obs_dim, env.num_actions, cfg.hidden, cfg.init_std)
     obs = env.get_observations()["policy"]
     ready.wait()  # start together: building Newton worlds takes seconds, and a small budget would go to one worker
-    while counter.value < cfg.total_env_steps:
+    parent = os.getppid()
+    # An orphan stops: a trainer killed by a signal runs no cleanup, and its workers would go on using the cores.
+    while counter.value < cfg.total_env_steps and os.getppid() == parent:
         local.load_state_dict(shared.state_dict())
         logps, values, rewards, dones, time_outs, entropies = [], [], [], [], [], []
         for _ in range(cfg.n_steps):
