@@ -38,7 +38,7 @@ def collect(root: str) -> dict:
         m, cfg = _json(metrics), _json(os.path.join(run_dir, "config.json"))
         if m["stage"] == "local":
             f = folds.setdefault(name, {})
-            f.update(part=part, seed=m["seed"], base_motion=cfg["reach"]["base_motion"],
+            f.update(part=part, seed=m["seed"], base_motion=cfg["reach"].get("base_motion", 0.0),
                      start="fine-tune of ref" if name.startswith("ft_") else "scratch", iterations=m["iterations"],
                      selected_iteration=m["selected_iteration"], fold_held_out=m["success_rate"],
                      fold_median_mm=round(1e3 * m["median_final_distance_m"], 2))

@@ -62,7 +62,7 @@ def reset_reach_episodes(
     the reaching fold's base: a curriculum for the folded-back goals that uniform angles rarely produce.
 
     carried > 0: the first ``carried`` joints are a carrier under the reaching fold. They start at angles
-    ~ U[carrier_low, carrier_high] (a second stream of the world's episode, so carried = 0 draws as before),
+    ~ U[carrier_low, carrier_high] (a second stream seeded by one draw of the world's, so carried = 0 draws as before),
     the goal is drawn for the remaining joints from that start, and carrier_wave [W*carried] gets each carrier
     joint's (start angle, amplitude ~ U[-motion_amp, motion_amp], frequency ~ U[motion_f_low, motion_f_high]
     Hz, phase ~ U[0, 2 pi)) for the env's scripted base motion."""
@@ -81,7 +81,9 @@ def reset_reach_episodes(
     # The carrier's start pose and motion, and the reaching fold's base at that pose (the mount if none).
     base = wp.transform_identity()
     if carried > 0:
-        crng = world_stream(seed + 7919, env, ep)
+        # Seeded from the world's stream (one draw), not from seed + constant: ProcessVecEnv's workers take
+        # seed + multiples of a stride, so a constant offset would give one worker another's goal draws.
+        crng = wp.rand_init(wp.int32(wp.randi(rng)))
         for j in range(carried):
             qc = wp.randf(crng, carrier_low, carrier_high)
             amp = wp.randf(crng, -motion_amp, motion_amp)
@@ -146,6 +148,9 @@ def launch_reset_reach_episodes(
     carrier under the reaching fold and ``motion`` = (amplitude [rad], lowest and highest frequency [Hz]) of its
     scripted motion, written to ``carrier_wave`` [W*joints] vec4 (needed when joints > 0)."""
     device = device or joint_q.device
+    if carrier[0] and carrier_wave is not None and carrier_wave.shape[0] < done.shape[0] * carrier[0]:
+        raise ValueError(f"launch_reset_reach_episodes: carrier_wave has {carrier_wave.shape[0]} rows, allowed: at "
+                         f"least worlds * carrier joints = {done.shape[0] * carrier[0]}")
     if carrier_wave is None:
         if carrier[0]:
             raise ValueError("launch_reset_reach_episodes: carrier joints > 0 need a carrier_wave array")

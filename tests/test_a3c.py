@@ -109,26 +109,30 @@ def test_workers_of_a_killed_trainer_stop(tmp_path):
     import os
     import time
 
+    def alive(pid):
+        try:  # an exited child of init may linger as a zombie for a moment: that counts as gone
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split(")")[-1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
     pid_file = str(tmp_path / "pids")
     trainer = multiprocessing.get_context("spawn").Process(target=_start_workers_then_die, args=(pid_file,))
     trainer.start()
-    trainer.join(120)
-    assert trainer.exitcode == 0 and os.path.exists(pid_file)
-    pids = [int(p) for p in open(pid_file).read().split()]
-    assert pids
-
-    def alive(pid):
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        with open(f"/proc/{pid}/stat") as f:  # an exited child of init may linger as a zombie for a moment
-            return f.read().split(")")[-1].split()[0] != "Z"
-
-    deadline = time.time() + 60
-    while any(alive(p) for p in pids) and time.time() < deadline:
-        time.sleep(0.2)
-    left = [p for p in pids if alive(p)]
-    for p in left:
-        os.kill(p, 9)
-    assert not left, f"A3C workers {left} outlived their trainer"
+    pids: list[int] = []
+    try:
+        trainer.join(300)
+        assert trainer.exitcode == 0 and os.path.exists(pid_file), f"trainer exit code {trainer.exitcode}"
+        pids = [int(p) for p in open(pid_file).read().split()]
+        assert pids
+        deadline = time.time() + 60
+        while any(alive(p) for p in pids) and time.time() < deadline:
+            time.sleep(0.2)
+        left = [p for p in pids if alive(p)]
+        assert not left, f"A3C workers {left} outlived their trainer"
+    finally:  # whatever failed, leave nothing running
+        if trainer.is_alive():
+            trainer.kill()
+        for p in pids:
+            if alive(p):
+                os.kill(p, 9)

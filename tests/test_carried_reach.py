@@ -68,8 +68,16 @@ def test_local_stage_trains_on_the_carrier_and_evaluates_grounded():
     assert type(build_env("local", spec, {"reach": {}}, 2, "cpu", 0)) is LocalReachEnv
 
 
+def test_base_motion_only_for_the_local_stage():
+    config = {"reach": ReachConfig(base_motion=0.2).to_dict(), "reuse": {}}
+    for stage in ("flat", "a3c"):
+        with pytest.raises(ConfigError, match=f"ReachConfig.base_motion: got 0.2 for stage '{stage}', allowed: 0"):
+            build_env(stage, SnakeSpec(), config, 2, "cpu", 0)
+
+
 @pytest.mark.parametrize("bad, field", [({"base_motion": -0.1}, "base_motion"), ({"base_motion": 2.0}, "base_motion"),
-                                        ({"base_motion_s": 0.0}, "base_motion_s")])
+                                        ({"base_motion_s": 0.0}, "base_motion_s"),
+                                        ({"base_motion": 0.3, "base_motion_s": 2.5}, "base_motion_s")])
 def test_base_motion_errors(bad, field):
     with pytest.raises(ConfigError, match=f"ReachConfig.{field}: got .* allowed"):
         ReachConfig(**bad)

@@ -148,9 +148,11 @@ def n_step_targets(rewards, values, dones, time_outs, last_value, gamma: float) 
 
 
 def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updates, ready, reward_sum,
-           cfg: A3CConfig, spec_dict: dict, reach_dict: dict) -> None:
+           cfg: A3CConfig, spec_dict: dict, reach_dict: dict, parent: int) -> None:
     """One asynchronous worker: its own FlatEnv, its own model copy, gradients into ``shared``; adds its rewards
-    into ``reward_sum`` (the reward trend) and its env steps into ``counter``."""
+    into ``reward_sum`` (the reward trend) and its env steps into ``counter``. It stops early if the trainer
+    process ``parent`` (its pid) is gone: a trainer killed by a signal runs no cleanup, and its workers would go on
+    using the cores."""
     from modsnake_warp.runtime import quiet_runtime
 
     quiet_runtime()
@@ -163,8 +165,6 @@ def worker(rank: int, shared: ActorCritic, optimizer: SharedAdam, counter, updat
     local = ActorCritic(env.obs_dim, env.num_actions, cfg.hidden, cfg.init_std)
     obs = env.get_observations()["policy"]
     ready.wait()  # start together: building Newton worlds takes seconds, and a small budget would go to one worker
-    parent = os.getppid()
-    # An orphan stops: a trainer killed by a signal runs no cleanup, and its workers would go on using the cores.
     while counter.value < cfg.total_env_steps and os.getppid() == parent:
         local.load_state_dict(shared.state_dict())
         logps, values, rewards, dones, time_outs, entropies = [], [], [], [], [], []
@@ -219,7 +219,7 @@ def train_a3c(cfg: A3CConfig, spec_dict: dict, reach_dict: dict, obs_dim: int, a
     ready = ctx.Barrier(cfg.workers)
     reward_sum = ctx.Value("d", 0.0)
     procs = [ctx.Process(target=worker, args=(r, shared, optimizer, counter, updates, ready, reward_sum, cfg,
-                                               spec_dict, reach_dict))
+                                               spec_dict, reach_dict, os.getpid()))
              for r in range(cfg.workers)]
     for p in procs:
         p.start()

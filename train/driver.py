@@ -125,7 +125,8 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
             run.check_same_reuse(config["reuse"])
     run.check_fresh(resume=resume, force=force)
     obs_dim, act_dim = policy_io_sizes(stage, spec, config)
-    check_run_fits(device=device, worlds=preset["num_envs"], links=spec.dof, obs_dim=obs_dim, act_dim=act_dim,
+    links = spec.dof * (2 if entry.fold_only and reach.base_motion > 0 else 1)  # a carried fold simulates its carrier
+    check_run_fits(device=device, worlds=preset["num_envs"], links=links, obs_dim=obs_dim, act_dim=act_dim,
                    steps=preset["runner"]["num_steps_per_env"], eval_worlds=preset["eval_episodes"] if main else 0)
 
     torch.manual_seed(preset["seed"])

@@ -7,7 +7,9 @@
 #      validation goals, CPU) and layer 2 on 4 folds (150 iterations of 4096 worlds, validation every 25).
 # PART=2 (R=/tmp/mb2): the follow-up, fold policies from scratch on a grounded mount (seeds 0, 1: the controls),
 # at 0.3 rad (seed 1) and at 0.6 rad (seed 0), each with its stacks; layer 2 over PART 1's scratch_bm30 fold 150
-# iterations more on 4 folds (in place) and 300 on 6.
+# iterations more on 4 folds (in place) and 300 on 6. PART=3 (R=/tmp/mb3) and PART=4 (R=/tmp/mb4): see their branches.
+# Every setsid'd part must run to its end on the machine: a job started with a plain `&` in a device call was
+# killed when the call returned (docs §16).
 # Run in the background:  setsid bash benchmarks/gpu/moving_base.sh > /tmp/mb/mb.log 2>&1 &
 # (W, IT_FT, IT_SCRATCH, IT_G, EPISODES shrink it for a smoke run) and poll with `bash benchmarks/gpu/poll.sh /tmp/mb`. Expects /tmp/site as compare.sh does.
 set -u
@@ -65,12 +67,24 @@ if [ "${PART:-1}" = 3 ]; then  # R=/tmp/mb3: seed 1 at 0.6 rad, 0.9 rad, and 2 /
   scratch scratch_bm60_s1 1 0.6 &
   scratch scratch_bm90 0 0.9 &
   F=${F:-$R/../mb2/scratch_bm60}; G4=$R/../mb2/g4_scratch_bm60
-  job g4_scratch_bm60_300 900 $M train global --local "$G4/local" --device $DEV --num-envs $W --iterations 150 \
-    --resume --set eval_every=25 --set spec.n=4 --out "$G4" &
+  [ -d "$G4" ] && job g4_scratch_bm60_300 900 $M train global --local "$G4/local" --device $DEV --num-envs $W \
+    --iterations 150 --resume --set eval_every=25 --set spec.n=4 --out "$G4" &
   for n in 2 3; do
-    job "g${n}_scratch_bm60" 900 $M train global --local "$F" --device $DEV --num-envs $W --iterations $IT_G \
-      --set eval_every=25 --set spec.n=$n --out "$R/g${n}_scratch_bm60" &
+    [ -d "$F" ] && job "g${n}_scratch_bm60" 900 $M train global --local "$F" --device $DEV --num-envs $W \
+      --iterations $IT_G --set eval_every=25 --set spec.n=$n --out "$R/g${n}_scratch_bm60" &
   done
+  wait
+  echo "== all done $(date +%T)" >> "$R/status"
+  exit 0
+fi
+if [ "${PART:-1}" = 4 ]; then  # R=/tmp/mb4: 0.9 rad seed 1 with layer 2 on 4 folds, and 6 folds over PART 3's 0.9 rad fold
+  ( job scratch_bm90_s1 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 \
+      --seed 1 --set reach.base_motion=0.9 --out "$R/scratch_bm90_s1"
+    job g4_scratch_bm90_s1 900 $M train global --local "$R/scratch_bm90_s1" --device $DEV --num-envs $W \
+      --iterations $IT_G --set eval_every=25 --set spec.n=4 --out "$R/g4_scratch_bm90_s1" ) &
+  F=${F:-$R/../mb3/scratch_bm90}
+  [ -d "$F" ] && job g6_scratch_bm90 900 $M train global --local "$F" --device $DEV --num-envs $W --iterations 300 \
+    --set eval_every=25 --set spec.n=6 --out "$R/g6_scratch_bm90" &
   wait
   echo "== all done $(date +%T)" >> "$R/status"
   exit 0

@@ -32,6 +32,11 @@ class CarriedReachEnv(ReachEpisodes, VecEnv):
     two-fold snake: the same gains as a grounded fold (the last fold carries only itself), but a base that
     accelerates.
 
+    The carrier's command moves as the fold's own actions do, at most ``action_scale * action_clip`` per control
+    step (5 rad/s by default): a faster swing (0.6 rad above about 1.2 Hz, 0.9 rad above about 0.8 Hz) is
+    slew-limited, so its effective amplitude is smaller than ``base_motion``; it is back at its start pose all the
+    same once the swing has faded.
+
     Observation ``"policy"`` [num_envs, 3k+12] and actions [num_envs, k] as LocalReachEnv's; held-out evaluation
     of the policy runs on the grounded fold (``ReachConfig.held_out`` switches the base motion off).
     """

@@ -70,6 +70,9 @@ class ReachConfig:
         v.positive("ReachConfig.proximity_scale", self.proximity_scale)
         v.non_negative("ReachConfig.base_motion", self.base_motion)
         v.positive("ReachConfig.base_motion_s", self.base_motion_s)
+        if self.base_motion > 0 and self.base_motion_s > self.episode_s:  # back at rest when the episode is judged
+            raise v.ConfigError(f"ReachConfig.base_motion_s: got {self.base_motion_s!r}, allowed: <= episode_s "
+                                f"({self.episode_s:g}) while base_motion > 0")
         for name, high in REACH_UPPER_BOUNDS.items():  # typos like episode_s=1e6 fail here, not hours later
             v.at_most(f"ReachConfig.{name}", getattr(self, name), high)
 

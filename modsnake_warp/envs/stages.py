@@ -112,6 +112,9 @@ def build_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: 
     layer 2) on the stage's snake ``spec``; with ``held_out`` the task without training curricula."""
     entry = get_stage(stage)
     reach = ReachConfig.from_dict(config["reach"])
+    if reach.base_motion > 0 and not entry.fold_only:
+        raise ConfigError(f"ReachConfig.base_motion: got {reach.base_motion} for stage {stage!r}, allowed: 0 (a moving "
+                          "base trains the local fold; the n-fold stages have their folds under each other already)")
     if held_out:
         reach = reach.held_out()
     return entry.build(entry.env, spec, reach, config, num_envs, device, seed, local)
