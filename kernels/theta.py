@@ -30,6 +30,12 @@ class Anchor(IntEnum):
     fold 0) toward the goal, in the mount's frame, plus fold j's offset (so an offset moves every waypoint after
     it too). A fold's sub-goal is its waypoint seen from its current base (pulled inside its reach): it stays
     put in the world while the folds below move, instead of swinging with their tips as the other anchors do."""
+    IK = 5
+    """Waypoints of a whole-chain plan: the fold tips of a damped-least-squares inverse kinematics of all n*k
+    joints for the goal (:mod:`modsnake_warp.kernels.ik`), seen from the fold's current base (pulled inside its
+    reach), plus the fold's offset. Consistent by construction: a fold that reaches its waypoint puts the next
+    fold's base where the plan has it (its position; the fold may arrive turned otherwise), and the last waypoint
+    is the goal."""
 
 
 # The anchor codes as the kernels see them (Warp kernels take module constants, not the enum).
@@ -37,6 +43,7 @@ ANCHOR_NONE = wp.constant(int(Anchor.NONE))
 ANCHOR_SPLIT = wp.constant(int(Anchor.SPLIT))
 ANCHOR_ELBOW = wp.constant(int(Anchor.ELBOW))
 ANCHOR_PLAN = wp.constant(int(Anchor.PLAN))
+ANCHOR_IK = wp.constant(int(Anchor.IK))
 
 #: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
 DEFAULT_SEGMENT = 0.4
@@ -92,6 +99,7 @@ def decode_theta(
     raw_theta: wp.array[float],
     fold_base: wp.array2d[wp.transform],
     goal_world: wp.array[wp.vec3],
+    waypoint: wp.array2d[wp.vec3],
     P: int,
     k: int,
     has_gain: int,
@@ -109,8 +117,9 @@ def decode_theta(
 ):
     """raw_theta [W*n*P] -> theta [W*n*P] clipped to [-1, 1]; subgoal [W, n] in fold i's base frame =
     anchor + subgoal_scale * theta[0:3] (anchor_goal an Anchor code: NONE the origin; GOAL the world goal seen
-    from fold i; SPLIT 1/(n-i) of the way to it; ELBOW see elbow_anchor; pulled inside the fold's reach), or for PLAN
-    fold i's waypoint chained from the mount (see Anchor.PLAN); gain [W, n] = 1 + gain_scale * theta[3];
+    from fold i; SPLIT 1/(n-i) of the way to it; ELBOW see elbow_anchor; pulled inside the fold's reach), for PLAN
+    fold i's waypoint chained from the mount (see Anchor.PLAN), for IK waypoint [W, n] (mount frame, read only
+    by IK) seen from fold i; gain [W, n] = 1 + gain_scale * theta[3];
     residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
     n = fold_base.shape[1]
@@ -133,6 +142,10 @@ def decode_theta(
         # Off-plan folds below can leave the waypoint out of this fold's reach: pull it in, as the other anchors.
         subgoal[env, fold] = within_reach(wp.transform_point(wp.transform_inverse(fold_base[env, fold]),
                                                              wp.transform_point(mount, w)), reach)
+    elif anchor_goal == ANCHOR_IK:
+        mount = fold_base[env, 0]
+        seen = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), wp.transform_point(mount, waypoint[env, fold]))
+        subgoal[env, fold] = within_reach(seen, reach) + offset
     else:
         anchor = wp.vec3(0.0)
         if anchor_goal != ANCHOR_NONE:
@@ -188,6 +201,7 @@ def launch_decode_theta(
     raw_theta: wp.array,
     fold_base: wp.array2d,
     goal_world: wp.array,
+    waypoint: wp.array2d,
     k: int,
     has_gain: bool,
     has_residual: bool,
@@ -204,12 +218,13 @@ def launch_decode_theta(
     device=None,
 ) -> None:
     """Decode the global policy's theta for every (world, fold); ``anchor_goal`` an :class:`Anchor`,
-    ``segment`` [m] the elbow anchor's."""
+    ``segment`` [m] the elbow anchor's, ``waypoint`` [W, n] the IK anchor's plan (mount frame; any [W, n]
+    array for the other anchors)."""
     P = theta_width(k, has_gain, has_residual)
     wp.launch(
         decode_theta,
         dim=fold_base.shape,
-        inputs=[raw_theta, fold_base, goal_world, P, k, int(has_gain), int(has_residual), int(anchor_goal), reach,
+        inputs=[raw_theta, fold_base, goal_world, waypoint, P, k, int(has_gain), int(has_residual), int(anchor_goal), reach,
                 segment, subgoal_scale, gain_scale, residual_scale],
         outputs=[theta, subgoal, gain, residual],
         device=device or theta.device,

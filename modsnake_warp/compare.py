@@ -38,9 +38,9 @@ from .validate import ConfigError
 #: What runs when ``--methods`` is not given (plus reuse_pretrained when ``--local`` is): each is the last stage
 #: of its method in the stage table (reuse = layer 1 + layer 2).
 DEFAULT_METHODS = tuple(e.compare_method for e in STAGES.values() if e.compare_method)
-#: Every method `compare` knows: those, and reuse_pretrained (layer 2 alone over a trained local policy);
-#: ``reuse:N`` is the reuse method with N layer-1 iterations.
-METHODS = (*DEFAULT_METHODS, "reuse_pretrained")
+#: Every method `compare` knows: those, reuse_pretrained (layer 2 alone over a trained local policy) and ik (the
+#: textbook controller: no learning, zero env steps); ``reuse:N`` is the reuse method with N layer-1 iterations.
+METHODS = (*DEFAULT_METHODS, "reuse_pretrained", "ik")
 #: The success rate whose first crossing the comparison reports (and a lower one beside it).
 TARGET = 0.9
 LOW_TARGET = 0.8
@@ -54,8 +54,9 @@ QUICK_A3C = {"eval_episodes": 16, "a3c": {"worlds_per_worker": 8, "hidden": [32,
 QUICK_COMPARE = {"budget": 3000, "eval_every": 1000, "eval_episodes": 16, "seeds": (0,)}
 #: Fields that must agree for a finished run to be reused, or for runs to be reported together.
 RUN_FIELDS = ("budget", "eval_every", "eval_episodes", "quick", "folds", "num_envs")
-#: Fields a method does not use, so its finished runs match whatever they are (A3C keeps its workers' worlds).
-UNUSED_FIELDS = {"a3c": ("num_envs",)}
+#: Fields a method does not use, so its finished runs match whatever they are (A3C keeps its workers' worlds; ik
+#: trains nothing).
+UNUSED_FIELDS = {"a3c": ("num_envs",), "ik": ("num_envs", "budget", "eval_every")}
 
 
 def _recorded(run: dict, field: str):
@@ -349,6 +350,29 @@ def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 
 
+def _run_ik(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
+    """The textbook ceiling: resolved-rate damped-least-squares IK of the whole chain (controllers.ResolvedRateIK)
+    on the held-out goals, every control step, through the same joint-target path; no learning, so one point at
+    0 env steps (its seed does not change it: the controller is deterministic)."""
+    from .controllers import IKConfig, ResolvedRateIK
+    from .envs import FlatEnv, ReachConfig
+    from .evaluate import HELD_OUT_SEED, run_episodes
+    from .spec import SnakeSpec
+
+    spec = SnakeSpec(**_spec_overrides(cfg)["spec"])
+    ik = IKConfig()
+    say(f"[compare] ik seed {seed}: {cfg.eval_episodes} held-out goals on {spec.n} folds -> {out}")
+    env = FlatEnv(spec, ReachConfig(action_mode="absolute"), num_envs=cfg.eval_episodes, device=device,
+                  seed=HELD_OUT_SEED)
+    t0 = time.time()
+    r = run_episodes(env, ResolvedRateIK(env, ik).act)
+    point = {"env_steps": 0, "success_rate": r["success_rate"], "mean_final_distance_m": r["mean_final_distance_m"],
+             "train_wall_s": 0.0, "phase": "ik"}
+    return {"points": [point], "rewards": [], "final_success_rate": r["success_rate"], "env_steps": 0,
+            "median_final_distance_m": r["median_final_distance_m"], "ik": ik.to_dict(),
+            "train_wall_s": 0.0, "eval_wall_s": round(time.time() - t0, 1)}
+
+
 def _runner_of(stage: Stage):
     """How a method is run, from its last stage's entry: over a frozen local policy (layers 1 and 2), one PPO
     stage, or A3C."""
@@ -360,7 +384,7 @@ def _runner_of(stage: Stage):
 #: Method name -> ``runner(out, cfg, seed, device, say) -> curve dict``; reuse_pretrained is the reuse method's
 #: layer 2 alone (its stage is the same as reuse's last one).
 RUNNERS = {**{e.compare_method: _runner_of(e) for e in STAGES.values() if e.compare_method},
-           "reuse_pretrained": _run_reuse_pretrained}
+           "reuse_pretrained": _run_reuse_pretrained, "ik": _run_ik}
 
 
 def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:

@@ -85,3 +85,23 @@ def gravity_torques(spec, q, g=9.81):
         for link in range(j, spec.dof):
             tau[j] -= axis @ np.cross(com[link] - Tj[:3, 3], weight)
     return tau
+
+
+def mounted(spec):
+    """The spec with its mount at the identity: the kernel works in the mount frame."""
+    return spec.replace(base_pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+
+
+def dls_step_reference(spec, q, goal, damping, max_error, gain, low, high):
+    """One damped-least-squares step, the slow way: the Jacobian column by column from the chain's frames."""
+    _, tips, links = chain_frames(mounted(spec), q)
+    tip = tips[-1][:3, 3]
+    e = goal - tip
+    if np.linalg.norm(e) > max_error:
+        e = e * max_error / np.linalg.norm(e)
+    J = np.zeros((3, spec.dof))
+    for j, L in enumerate(links):
+        axis = L[:3, :3] @ AXES[spec.axis_of(j % spec.k)]
+        J[:, j] = np.cross(axis, tip - L[:3, 3])
+    dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(3), e)
+    return np.clip(q + gain * dq, low, high)

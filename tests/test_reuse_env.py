@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 from numpy.testing import assert_allclose
-from reference import chain_frames
+from reference import chain_frames, dls_step_reference, mounted
 
 from modsnake_warp import SnakeSpec
 from modsnake_warp.envs import ReuseConfig, ReuseEnv
@@ -63,8 +63,18 @@ def plan_reference(goal_mount, offsets, i, segment, reach=0.57):
     return w
 
 
+def ik_plan_reference(spec, goal_mount, iterations=100):
+    """The "ik" anchor's waypoints [n, 3] (mount frame): the DLS loop from the straight start pose, then the fold
+    tips of its angles (the env's defaults: damping 0.05 m, steps of at most 0.1 m, full gain)."""
+    q = np.zeros(spec.dof)
+    for _ in range(iterations):
+        q = dls_step_reference(spec, q, goal_mount, 0.05, 0.1, 1.0, spec.target_low, spec.target_high)
+    return np.array([T[:3, 3] for T in chain_frames(mounted(spec), q)[1]])
+
+
 @pytest.mark.parametrize("theta,anchor", [("subgoal", "split"), ("subgoal_gain_residual", "elbow"),
-                                          ("subgoal_gain", "elbow"), ("subgoal_residual", "plan")])
+                                          ("subgoal_gain", "elbow"), ("subgoal_residual", "plan"),
+                                          ("subgoal", "ik")])
 def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, anchor):
     local = load_policy_dir(tiny_local_dir)
     cfg = ReuseConfig(theta=theta, decimation=1, anchor=anchor, segment=0.4)
@@ -92,9 +102,16 @@ def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, a
                 want = (np.linalg.inv(bases[i]) @ bases[0] @ np.append(way, 1.0))[:3]
                 if np.linalg.norm(want) > 0.57:  # pulled inside the fold's reach
                     want *= 0.57 / np.linalg.norm(want)
+            elif anchor == "ik":  # the plan's fold tip, fixed in the world, seen from fold i's current base
+                g0 = (np.linalg.inv(bases[0]) @ np.append(goal[w], 1.0))[:3]
+                way = ik_plan_reference(env.spec, g0)[i]
+                want = (np.linalg.inv(bases[i]) @ bases[0] @ np.append(way, 1.0))[:3]
+                if np.linalg.norm(want) > 0.57:
+                    want *= 0.57 / np.linalg.norm(want)
+                want = want + r.subgoal_scale * th[w, i, :3]
             else:
                 want = anchor_reference(g, 3, i, anchor, r.segment) + r.subgoal_scale * th[w, i, :3]
-            assert_allclose(env.subgoal[w, i].numpy(), want, atol=1e-5)
+            assert_allclose(env.subgoal[w, i].numpy(), want, atol=1e-5 if anchor != "ik" else 2e-4)
             if r.has_gain:
                 assert_allclose(env._gain.numpy()[w, i], 1 + r.gain_scale * th[w, i, 3], atol=1e-6)
             # Fold i's local observation: its joints, its tip and its sub-goal in its own base frame.

@@ -107,7 +107,12 @@ class ReuseConfig:
     anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
     #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
     #                      least `segment`, zig-zagging toward near goals, "plan": elbow waypoints chained
-    #                      from the mount (fixed in the world while lower folds move), "none": the fold's base
+    #                      from the mount (fixed in the world while lower folds move), "ik": the fold tips of
+    #                      a damped-least-squares inverse kinematics of the whole chain (see plan_every),
+    #                      "none": the fold's base
+    plan_every: int = 0  # "ik" anchor: re-plan from the measured joint angles every this many control steps; 0 =
+    #                      once per episode, from its start pose [-]
+    plan_iterations: int = 100  # "ik" anchor: damped-least-squares iterations per plan [-]
     segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
@@ -128,6 +133,8 @@ class ReuseConfig:
         v.positive("ReuseConfig.gain_scale", self.gain_scale)
         v.positive("ReuseConfig.residual_scale", self.residual_scale)
         v.int_in_range("ReuseConfig.decimation", self.decimation, 1, 1000)
+        v.int_in_range("ReuseConfig.plan_every", self.plan_every, 0, 3000)
+        v.int_in_range("ReuseConfig.plan_iterations", self.plan_iterations, 1, 1000)
         v.non_negative("ReuseConfig.w_local", self.w_local)
         v.non_negative("ReuseConfig.taper", self.taper)
         for name, high in (("subgoal_scale", 10.0), ("segment", 100.0), ("gain_scale", 10.0),

@@ -5,10 +5,11 @@ from __future__ import annotations
 import torch
 import warp as wp
 
+from ..kernels.ik import launch_eval_fold_tips_of_angles, launch_step_chain_ik
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
 from ..kernels.targets import launch_apply_fold_actions
-from ..kernels.theta import launch_decode_theta, launch_modulate_local_actions
+from ..kernels.theta import Anchor, launch_decode_theta, launch_modulate_local_actions
 from ..spec import SnakeSpec
 from ..validate import ConfigError
 from .base import SnakeReachBase
@@ -48,6 +49,10 @@ class ReuseEnv(SnakeReachBase):
         wd = self.sim.device
         self._raw_theta = wp.zeros_like(self._policy_action)
         self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
+        self._waypoint = wp.zeros((W, n), dtype=wp.vec3, device=wd)  # the "ik" anchor's plan, mount frame
+        self._q_plan = wp.zeros(W * spec.dof, dtype=float, device=wd)
+        self._plan_tip = wp.zeros(W, dtype=wp.vec3, device=wd)
+        self._control_step = 0
         self._gain = wp.ones((W, n), dtype=float, device=wd)
         self._residual = wp.zeros(W * n * k, dtype=float, device=wd)
         self._local_obs = wp.zeros((W * n, fold_obs_dim(k)), dtype=float, device=wd)
@@ -62,6 +67,7 @@ class ReuseEnv(SnakeReachBase):
         self.local_obs = wp.to_torch(self._local_obs)
         self.local_action = wp.to_torch(self._local_action).view(W * n, k)
         self.subgoal = wp.to_torch(self._subgoal).view(W, n, 3)
+        self.waypoint = wp.to_torch(self._waypoint).view(W, n, 3)
         self.sub_dist = wp.to_torch(self._sub_dist)
         self.local_reward = wp.to_torch(self._local_reward)
         self.local_terms = wp.to_torch(self._local_terms)
@@ -75,6 +81,9 @@ class ReuseEnv(SnakeReachBase):
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         for _ in range(r.decimation):
+            if r.anchor_code == Anchor.IK and r.plan_every and self._control_step % r.plan_every == 0:
+                self._plan()
+            self._control_step += 1
             # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
             # each fold's moving base) follow the snake instead of lagging a global step behind.
             self._decode_theta(self._raw_theta)
@@ -109,10 +118,28 @@ class ReuseEnv(SnakeReachBase):
         log["/subgoal_distance"] = self.sub_dist.mean()
         return self._finish_step(total / r.decimation, log)
 
+    def _plan(self, mask: torch.Tensor | None = None) -> None:
+        """The "ik" anchor's waypoints of the worlds in ``mask`` [W] bool (all if None): the whole chain's
+        damped-least-squares solution for the goal from the measured joint angles (a fresh episode's start pose),
+        its fold tips in the mount frame."""
+        sp, s = self.spec, self.sim
+        if mask is not None:
+            kept = self.waypoint.clone()
+        launch_step_chain_ik(
+            q_in=s.joint_q_wp, axes=self._axes, goal=self._goal_mount.flatten(), link_length=sp.link_length,
+            damping=0.05, max_error=0.1, gain=1.0, low=sp.target_low, high=sp.target_high,
+            iterations=self.reuse.plan_iterations, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
+        )
+        launch_eval_fold_tips_of_angles(q=self._q_plan, axes=self._axes, k=sp.k, link_length=sp.link_length,
+                                        fold_tip=self._waypoint, device=s.device)
+        if mask is not None:
+            self.waypoint[~mask] = kept[~mask]
+
     def _decode_theta(self, raw: wp.array) -> None:
         r = self.reuse
         launch_decode_theta(
-            raw_theta=raw, fold_base=self.sim.fold_base_wp, goal_world=self._goal_world, k=self.spec.k,
+            raw_theta=raw, fold_base=self.sim.fold_base_wp, goal_world=self._goal_world, waypoint=self._waypoint,
+            k=self.spec.k,
             has_gain=r.has_gain, has_residual=r.has_residual, anchor_goal=r.anchor_code,
             reach=0.95 * self.spec.k * self.spec.link_length, subgoal_scale=r.subgoal_scale,
             gain_scale=r.gain_scale, residual_scale=r.residual_scale, theta=self._policy_action, subgoal=self._subgoal,
@@ -131,6 +158,8 @@ class ReuseEnv(SnakeReachBase):
     def _on_reset(self, mask: torch.Tensor) -> None:
         if not hasattr(self, "_subgoal"):
             return  # first reset inside the base constructor runs before the reuse buffers exist
+        if self.reuse.anchor_code == Anchor.IK:
+            self._plan(mask)
         # Sub-goals of a fresh episode: the anchors of a zero theta.
         self._decode_theta(self._policy_action)
         self._observe_local()

@@ -1,0 +1,62 @@
+"""The whole-chain damped-least-squares IK kernel against a NumPy loop (one step, several steps, limits)."""
+
+import numpy as np
+import pytest
+import warp as wp
+from numpy.testing import assert_allclose
+from reference import chain_frames, dls_step_reference, mounted
+
+from modsnake_warp import SnakeSpec
+from modsnake_warp.kernels.ik import launch_step_chain_ik
+
+DEVICES = ["cpu"] + (["cuda:0"] if wp.is_cuda_available() else [])
+AXIS_CODE = {"x": 0, "y": 1, "z": 2}
+
+
+def run_kernel(spec, q, goals, device, iterations, damping=0.05, max_error=0.1, gain=1.0):
+    W = q.shape[0]
+    axes = wp.array([AXIS_CODE[spec.axis_of(j % spec.k)] for j in range(spec.dof)], dtype=wp.int32, device=device)
+    q_wp = wp.array(q.astype(np.float32).ravel(), dtype=float, device=device)
+    goal_wp = wp.array(goals.astype(np.float32), dtype=wp.vec3, device=device)
+    tip = wp.zeros(W, dtype=wp.vec3, device=device)
+    out = wp.zeros_like(q_wp)
+    launch_step_chain_ik(q_in=q_wp, axes=axes, goal=goal_wp, link_length=spec.link_length, damping=damping,
+                         max_error=max_error, gain=gain, low=spec.target_low, high=spec.target_high,
+                         iterations=iterations, q_out=out, tip=tip, device=device)
+    return out.numpy().reshape(W, -1), tip.numpy()
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("n,k", [(1, 6), (2, 6), (3, 4)])
+def test_one_step_matches_numpy(device, n, k):
+    spec = SnakeSpec(n=n, k=k)
+    rng = np.random.default_rng(n * 10 + k)
+    W = 6
+    q = rng.uniform(-1.2, 1.2, size=(W, spec.dof))
+    goals = rng.uniform(-0.3, 0.3, size=(W, 3)) + np.array([spec.dof * spec.link_length * 0.5, 0.0, 0.0])
+    got, tip = run_kernel(spec, q, goals, device, iterations=1, damping=0.05, max_error=0.08, gain=0.7)
+    for w in range(W):
+        want = dls_step_reference(spec, q[w], goals[w], 0.05, 0.08, 0.7, spec.target_low, spec.target_high)
+        assert_allclose(got[w], want, atol=2e-5)
+        assert_allclose(tip[w], chain_frames(mounted(spec), got[w].astype(np.float64))[1][-1][:3, 3], atol=1e-5)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_iterations_compose_and_converge(device):
+    """Three launched iterations equal three reference steps; many reach a reachable goal (an analytic fact:
+    the goal is the tip of a pose inside the limits)."""
+    spec = SnakeSpec(n=2, k=6)
+    rng = np.random.default_rng(3)
+    W = 8
+    pose = rng.uniform(spec.target_low, spec.target_high, size=(W, spec.dof)) * 0.6
+    goals = np.stack([chain_frames(mounted(spec), p)[1][-1][:3, 3] for p in pose])
+    q0 = np.zeros((W, spec.dof)) + 0.1
+    got, _ = run_kernel(spec, q0, goals, device, iterations=3)
+    for w in range(W):
+        want = q0[w]
+        for _ in range(3):
+            want = dls_step_reference(spec, want, goals[w], 0.05, 0.1, 1.0, spec.target_low, spec.target_high)
+        assert_allclose(got[w], want, atol=1e-4)
+    q, tip = run_kernel(spec, q0, goals, device, iterations=200)
+    assert np.all(np.linalg.norm(tip - goals, axis=1) < 2e-3)
+    assert np.all(q >= spec.target_low - 1e-6) and np.all(q <= spec.target_high + 1e-6)
