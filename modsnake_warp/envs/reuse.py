@@ -33,6 +33,10 @@ class ReuseEnv(SnakeReachBase):
         self.reuse = reuse or ReuseConfig()
         local.check_fold_matches(spec)
         self.local_cfg = local.reach
+        if self.local_cfg.action_mode == "absolute" and self.reuse.taper > 0:
+            # The taper scales the local action toward 0: on absolute targets that is the joints' mid-range.
+            raise ConfigError(f"ReuseConfig.taper: got {self.reuse.taper!r} for a local policy with absolute "
+                              "actions, allowed: 0 (it scales delta actions)")
         self.local_policy = local.policy
         steps = task.episode_steps(spec.control_hz)
         if steps % self.reuse.decimation:

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Issue 29's levers 1, 3 and 5 on the device machine (one GPU), every fold policy over three seeds:
+#   fold policies from scratch, 4096 worlds, $IT_L iterations (the local preset otherwise): grounded with delta
+#   actions (the control), grounded with absolute actions (lever 1: a settled fold holds a constant command), and
+#   delta on a base swinging 0.9 rad (lever 5, docs §16's best amplitude); each chosen on grounded validation
+#   goals, held-out at the end;
+#   for each: theta = 0 on 3 and 4 folds (benchmarks/fold_settling.py, 300 validation goals, CPU; the taper off for
+#   absolute folds, whose actions it would pull to mid-range) and layer 2 on 4 folds ($IT_G iterations of 4096
+#   worlds, validation every 25) with theta = sub-goal + residual (the default) and sub-goal alone (lever 3);
+#   the same stacks over $PIPE (default runs/pipeline/local: `modsnake pipeline`'s CPU fold policy) when present.
+# Run in the background:  setsid nohup bash benchmarks/gpu/reuse_levers.sh > /tmp/rl.log 2>&1 &
+# and poll with `bash benchmarks/gpu/poll.sh /tmp/rl`. Expects the wheels installed in /tmp/site (compare.sh).
+set -u
+REPO=$(cd "$(dirname "$0")/../.." && pwd)
+R=${R:-/tmp/rl}
+DEV=${DEV:-cuda:0}
+W=${W:-4096}; IT_L=${IT_L:-200}; IT_G=${IT_G:-150}; EPISODES=${EPISODES:-300}; SEEDS=${SEEDS:-0 1 2}
+mkdir -p "$R"
+R=$(cd "$R" && pwd)
+: > "$R/status"
+export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
+M="python3 -m modsnake_warp.cli"
+job() {  # job NAME LIMIT CMD...: its log and exit code under $R
+  local name=$1 limit=$2; shift 2
+  echo "== $name start $(date +%T)" >> "$R/status"
+  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
+}
+stacks() {  # stacks NAME DIR TAPER: theta = 0 on 3 and 4 folds, layer 2 on 4 folds (two theta modes) over DIR
+  [ -f "$2/policy.pt" ] || return
+  for n in 3 4; do
+    job "t0_$1_n$n" 900 python3 "$REPO/benchmarks/fold_settling.py" --local "$2" --folds $n --episodes $EPISODES \
+      --taper "$3" &
+  done
+  for theta in subgoal_residual subgoal; do
+    job "g4_$1_$theta" 1200 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
+      --set eval_every=25 --set spec.n=4 --set reuse.theta=$theta --set reuse.taper="$3" --out "$R/g4_$1_$theta" &
+  done
+  wait
+}
+fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then its stacks
+  local name=$1 seed=$2 taper=$3; shift 3
+  job "$name" 1200 $M train local --device $DEV --num-envs $W --iterations $IT_L --set eval_every=25 --seed "$seed" \
+    "$@" --out "$R/$name"
+  stacks "$name" "$R/$name" "$taper"
+}
+PIPE=${PIPE:-$REPO/runs/pipeline/local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
+[ -f "$PIPE/policy.pt" ] && { PIPE=$(cd "$PIPE" && pwd); stacks pipe "$PIPE" 0.2 & }
+cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
+for s in $SEEDS; do
+  fold "delta_s$s" "$s" 0.2 &
+  fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
+  fold "bm90_s$s" "$s" 0.2 --set reach.base_motion=0.9 &
+done
+wait
+echo "== all done $(date +%T)" >> "$R/status"
