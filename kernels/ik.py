@@ -112,27 +112,36 @@ def eval_fold_tips_of_angles(
     axes: wp.array[wp.int32],
     k: int,
     link_length: float,
+    in_fold: int,
     fold_tip: wp.array2d[wp.vec3],
 ):
-    """q [W*D] rad -> fold_tip [W, n] mount frame: where each fold's tip is at these angles (n = D / k)."""
+    """q [W*D] rad -> fold_tip [W, n]: where each fold's tip is at these angles (n = D / k), in the mount frame
+    (in_fold = 0) or in that fold's own base frame at these angles (in_fold = 1)."""
     env = wp.tid()
     D = axes.shape[0]
     step = wp.transform(wp.vec3(link_length, 0.0, 0.0), wp.quat_identity())
     T = wp.transform_identity()
+    base = wp.transform_identity()
     for j in range(D):
         T = joint_frame(T, axes[j], q[env * D + j]) * step
         if (j + 1) % k == 0:
-            fold_tip[env, j / k] = wp.transform_get_translation(T)
+            p = wp.transform_get_translation(T)
+            if in_fold != 0:
+                p = wp.transform_point(wp.transform_inverse(base), p)
+            fold_tip[env, j / k] = p
+            base = T
 
 
 def launch_eval_fold_tips_of_angles(
-    *, q: wp.array, axes: wp.array, k: int, link_length: float, fold_tip: wp.array2d, device=None
+    *, q: wp.array, axes: wp.array, k: int, link_length: float, in_fold: bool = False, fold_tip: wp.array2d,
+    device=None
 ) -> None:
-    """Every fold's tip (mount frame) of every world's chain at the joint angles ``q``: a plan's waypoints."""
+    """Every fold's tip of every world's chain at the joint angles ``q`` (a plan's waypoints): in the mount frame,
+    or with ``in_fold`` in each fold's own base frame at those angles."""
     wp.launch(
         eval_fold_tips_of_angles,
         dim=fold_tip.shape[0],
-        inputs=[q, axes, int(k), link_length],
+        inputs=[q, axes, int(k), link_length, int(in_fold)],
         outputs=[fold_tip],
         device=device or fold_tip.device,
     )

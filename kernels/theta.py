@@ -36,6 +36,10 @@ class Anchor(IntEnum):
     reach), plus the fold's offset. Consistent by construction: a fold that reaches its waypoint puts the next
     fold's base where the plan has it (its position; the fold may arrive turned otherwise), and the last waypoint
     is the goal."""
+    IK_LOCAL = 6
+    """The same plan's fold tips each in its fold's *planned* base frame, plus the offset: what the plan asks of
+    the fold's own joints, blind to where the folds below actually are (re-planning from the measured angles,
+    ReuseConfig.plan_every, closes that loop)."""
 
 
 # The anchor codes as the kernels see them (Warp kernels take module constants, not the enum).
@@ -44,6 +48,7 @@ ANCHOR_SPLIT = wp.constant(int(Anchor.SPLIT))
 ANCHOR_ELBOW = wp.constant(int(Anchor.ELBOW))
 ANCHOR_PLAN = wp.constant(int(Anchor.PLAN))
 ANCHOR_IK = wp.constant(int(Anchor.IK))
+ANCHOR_IK_LOCAL = wp.constant(int(Anchor.IK_LOCAL))
 
 #: The elbow anchor's shortest segment per fold by default (zero-theta 87 % on 2x6 at 0.4, measured) [m].
 DEFAULT_SEGMENT = 0.4
@@ -119,7 +124,7 @@ def decode_theta(
     anchor + subgoal_scale * theta[0:3] (anchor_goal an Anchor code: NONE the origin; GOAL the world goal seen
     from fold i; SPLIT 1/(n-i) of the way to it; ELBOW see elbow_anchor; pulled inside the fold's reach), for PLAN
     fold i's waypoint chained from the mount (see Anchor.PLAN), for IK waypoint [W, n] (mount frame, read only
-    by IK) seen from fold i; gain [W, n] = 1 + gain_scale * theta[3];
+    by IK) seen from fold i, for IK_LOCAL waypoint [W, n] as is (fold i's planned base frame); gain [W, n] = 1 + gain_scale * theta[3];
     residual [W*n*k] = residual_scale * theta."""
     env, fold = wp.tid()
     n = fold_base.shape[1]
@@ -146,6 +151,11 @@ def decode_theta(
         mount = fold_base[env, 0]
         seen = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), wp.transform_point(mount, waypoint[env, fold]))
         subgoal[env, fold] = within_reach(seen, reach) + offset
+    elif anchor_goal == ANCHOR_IK_LOCAL:
+        a = waypoint[env, fold]
+        if fold == n - 1:  # the last fold closes the gap: the goal itself, seen from where its base is
+            a = wp.transform_point(wp.transform_inverse(fold_base[env, fold]), goal_world[env])
+        subgoal[env, fold] = within_reach(a, reach) + offset
     else:
         anchor = wp.vec3(0.0)
         if anchor_goal != ANCHOR_NONE:

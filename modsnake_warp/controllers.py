@@ -25,7 +25,8 @@ class IKConfig:
     damping: float = 0.05  # lambda of J^T (J J^T + lambda^2 I)^-1: step size near singular poses [m]
     max_error: float = 0.1  # the task-space error one step aims at is clipped to this length [m]
     gain: float = 1.0  # fraction of the step taken [-]
-    iterations: int = 1  # DLS iterations per control step (from the measured angles each time) [-]
+    iterations: int = 5  # DLS iterations per control step, from the measured angles each time (validation goals,
+    #                      300, 2 s: 1 iteration 98.0 / 100 / 18.7 % on 2 / 4 / 8 folds, 5: 100 % on 2, 3, 4, 6, 8) [-]
 
     def __post_init__(self):
         v.positive("IKConfig.damping", self.damping)

@@ -254,3 +254,39 @@ def test_env_applies_gain_taper_and_residual_to_the_local_action(tiny_local_dir)
     want = gain[:, None] * np.minimum(1.0, d / cfg.taper)[:, None] * rec.y.numpy() + cfg.residual_scale * th[:, 4:]
     assert (d < cfg.taper).any() and (d > cfg.taper).any()  # both sides of the taper are checked
     assert_allclose(env._raw_action.numpy().reshape(12, 6), want, atol=1e-5)
+
+
+def plan_chords_reference(spec, q, goal_mount, iterations):
+    """The ik_local anchor's plan: the DLS loop from ``q``, then each fold's tip in its own planned base frame."""
+    for _ in range(iterations):
+        q = dls_step_reference(spec, q, goal_mount, 0.05, 0.1, 1.0, spec.target_low, spec.target_high)
+    bases, tips, _ = chain_frames(mounted(spec), q)
+    return np.array([(np.linalg.inv(b) @ t)[:3, 3] for b, t in zip(bases, tips)])
+
+
+def test_ik_local_anchor_replans_from_the_measured_angles(tiny_local_dir):
+    """plan_every=1: after each control step the waypoints are the plan from the angles measured before it; the
+    sub-goals are those chords (the last fold's: the goal seen from its current base) plus theta's offsets."""
+    local = load_policy_dir(tiny_local_dir)
+    cfg = ReuseConfig(theta="subgoal", anchor="ik_local", plan_every=1, plan_iterations=4)
+    env = ReuseEnv(SnakeSpec(n=3), local, reuse=cfg, num_envs=3, seed=5)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(3):
+        q_before = env.sim.joint_q.clone().double().numpy()
+        a = torch.randn(3, env.num_actions, generator=gen)
+        env.step(a)
+    th = a.clamp(-1, 1).numpy().reshape(3, 3, 3)
+    goal = env.goal_world().numpy()
+    for w in range(3):
+        bases, _, _ = chain_frames(env.spec, q_before[w])
+        g0 = (np.linalg.inv(bases[0]) @ np.append(goal[w], 1.0))[:3]
+        want_chords = plan_chords_reference(env.spec, q_before[w], g0, 4)
+        assert_allclose(env.waypoint[w].numpy(), want_chords, atol=2e-4)
+        # The sub-goals the last step's observations saw, decoded at the pose before its physics.
+        for i in range(3):
+            a_i = want_chords[i]
+            if i == 2:
+                a_i = (np.linalg.inv(bases[i]) @ np.append(goal[w], 1.0))[:3]
+            if np.linalg.norm(a_i) > 0.57:
+                a_i = a_i * 0.57 / np.linalg.norm(a_i)
+            assert_allclose(env.subgoal[w, i].numpy(), a_i + cfg.subgoal_scale * th[w, i], atol=2e-4)

@@ -4,10 +4,12 @@
 #   actions (the control), grounded with absolute actions (lever 1: a settled fold holds a constant command), and
 #   delta on a base swinging 0.9 rad (lever 5, docs §16's best amplitude); each chosen on grounded validation
 #   goals, held-out at the end;
-#   for each: theta = 0 on 3 and 4 folds (benchmarks/fold_settling.py, 300 validation goals, CPU; the taper off for
-#   absolute folds, whose actions it would pull to mid-range) and layer 2 on 4 folds ($IT_G iterations of 4096
-#   worlds, validation every 25) with theta = sub-goal + residual (the default) and sub-goal alone (lever 3);
-#   the same stacks over $PIPE (default runs/pipeline/local: `modsnake pipeline`'s CPU fold policy) when present.
+#   for each: theta = 0 on 4 and 8 folds with the elbow and the re-planned ik_local anchors (lever 2;
+#   benchmarks/fold_settling.py, 300 validation goals, CPU; the taper off for absolute folds, whose actions it
+#   would pull to mid-range) and layer 2 on 4 folds ($IT_G iterations of 4096 worlds, validation every 25): the
+#   default (elbow, sub-goal + residual) and ik_local with theta = sub-goal alone (levers 2 + 3);
+#   the same stacks over $PIPE (default runs/pipe_local: `modsnake pipeline`'s CPU fold policy) when present, and
+#   layer 2 over it on 6 and 8 folds (ik_local, sub-goal).
 # Run in the background:  setsid nohup bash benchmarks/gpu/reuse_levers.sh > /tmp/rl.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/rl`. Expects the wheels installed in /tmp/site (compare.sh).
 set -u
@@ -25,16 +27,20 @@ job() {  # job NAME LIMIT CMD...: its log and exit code under $R
   echo "== $name start $(date +%T)" >> "$R/status"
   timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
 }
-stacks() {  # stacks NAME DIR TAPER: theta = 0 on 3 and 4 folds, layer 2 on 4 folds (two theta modes) over DIR
+IKL="--set reuse.anchor=ik_local --set reuse.plan_every=1 --set reuse.plan_iterations=5"
+stacks() {  # stacks NAME DIR TAPER: theta = 0 on 4 and 8 folds (elbow and ik_local anchors), layer 2 on 4 folds
   [ -f "$2/policy.pt" ] || return
-  for n in 3 4; do
+  for n in 4 8; do
     job "t0_$1_n$n" 900 python3 "$REPO/benchmarks/fold_settling.py" --local "$2" --folds $n --episodes $EPISODES \
       --taper "$3" &
+    job "t0ikl_$1_n$n" 900 python3 "$REPO/benchmarks/fold_settling.py" --local "$2" --folds $n --episodes $EPISODES \
+      --taper "$3" --anchor ik_local --plan-every 1 --plan-iterations 5 &
   done
-  for theta in subgoal_residual subgoal; do
-    job "g4_$1_$theta" 1200 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
-      --set eval_every=25 --set spec.n=4 --set reuse.theta=$theta --set reuse.taper="$3" --out "$R/g4_$1_$theta" &
-  done
+  job "g4_$1_default" 1200 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
+    --set eval_every=25 --set spec.n=4 --set reuse.taper="$3" --out "$R/g4_$1_default" &
+  # shellcheck disable=SC2086
+  job "g4_$1_ikl" 1200 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
+    --set eval_every=25 --set spec.n=4 --set reuse.taper="$3" --set reuse.theta=subgoal $IKL --out "$R/g4_$1_ikl" &
   wait
 }
 fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then its stacks
@@ -43,8 +49,15 @@ fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then its st
     "$@" --out "$R/$name"
   stacks "$name" "$R/$name" "$taper"
 }
-PIPE=${PIPE:-$REPO/runs/pipeline/local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
-[ -f "$PIPE/policy.pt" ] && { PIPE=$(cd "$PIPE" && pwd); stacks pipe "$PIPE" 0.2 & }
+PIPE=${PIPE:-$REPO/runs/pipe_local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
+if [ -f "$PIPE/policy.pt" ]; then
+  PIPE=$(cd "$PIPE" && pwd)
+  stacks pipe "$PIPE" 0.2 &
+  for n in 6 8; do  # shellcheck disable=SC2086
+    job "g${n}_pipe_ikl" 1500 $M train global --local "$PIPE" --device $DEV --num-envs $W --iterations $IT_G \
+      --set eval_every=25 --set spec.n=$n --set reuse.theta=subgoal $IKL --out "$R/g${n}_pipe_ikl" &
+  done
+fi
 cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
 for s in $SEEDS; do
   fold "delta_s$s" "$s" 0.2 &

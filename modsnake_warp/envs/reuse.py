@@ -85,7 +85,7 @@ class ReuseEnv(SnakeReachBase):
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         for _ in range(r.decimation):
-            if r.anchor_code == Anchor.IK and r.plan_every and self._control_step % r.plan_every == 0:
+            if r.anchor_code in (Anchor.IK, Anchor.IK_LOCAL) and r.plan_every and self._control_step % r.plan_every == 0:
                 self._plan()
             self._control_step += 1
             # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
@@ -135,7 +135,8 @@ class ReuseEnv(SnakeReachBase):
             iterations=self.reuse.plan_iterations, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
         )
         launch_eval_fold_tips_of_angles(q=self._q_plan, axes=self._axes, k=sp.k, link_length=sp.link_length,
-                                        fold_tip=self._waypoint, device=s.device)
+                                        in_fold=self.reuse.anchor_code == Anchor.IK_LOCAL, fold_tip=self._waypoint,
+                                        device=s.device)
         if mask is not None:
             self.waypoint[~mask] = kept[~mask]
 
@@ -162,7 +163,7 @@ class ReuseEnv(SnakeReachBase):
     def _on_reset(self, mask: torch.Tensor) -> None:
         if not hasattr(self, "_subgoal"):
             return  # first reset inside the base constructor runs before the reuse buffers exist
-        if self.reuse.anchor_code == Anchor.IK:
+        if self.reuse.anchor_code in (Anchor.IK, Anchor.IK_LOCAL):
             self._plan(mask)
         # Sub-goals of a fresh episode: the anchors of a zero theta.
         self._decode_theta(self._policy_action)
