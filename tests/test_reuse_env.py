@@ -77,7 +77,8 @@ def ik_plan_reference(spec, goal_mount, iterations=100):
                                           ("subgoal", "ik")])
 def test_theta_decoding_and_fold_observations_reference(tiny_local_dir, theta, anchor):
     local = load_policy_dir(tiny_local_dir)
-    cfg = ReuseConfig(theta=theta, decimation=1, anchor=anchor, segment=0.4)
+    plan = {"plan_every": 0, "plan_iterations": 100} if anchor == "ik" else {}  # ik: one plan from the start pose
+    cfg = ReuseConfig(theta=theta, decimation=1, anchor=anchor, segment=0.4, **plan)
     env = ReuseEnv(SnakeSpec(n=3), local, reuse=cfg, num_envs=4, seed=2)
     P = cfg.theta_per_fold(6)
     assert env.num_actions == 3 * P

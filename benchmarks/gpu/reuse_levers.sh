@@ -10,6 +10,7 @@
 #   default (elbow, sub-goal + residual) and ik_local with theta = sub-goal alone (levers 2 + 3);
 #   the same stacks over $PIPE (default runs/pipe_local: `modsnake pipeline`'s CPU fold policy) when present, and
 #   layer 2 over it on 6 and 8 folds (ik_local, sub-goal).
+# PART=table (R=/tmp/rlt): layer 2 over $PIPE alone, ik_local + sub-goal, n = $FOLDS (2 3 4 6 8), seeds $SEEDS.
 # Run in the background:  setsid nohup bash benchmarks/gpu/reuse_levers.sh > /tmp/rl.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/rl`. Expects the wheels installed in /tmp/site (compare.sh).
 set -u
@@ -22,12 +23,12 @@ R=$(cd "$R" && pwd)
 : > "$R/status"
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
 M="python3 -m modsnake_warp.cli"
+IKL="--set reuse.anchor=ik_local --set reuse.plan_every=1 --set reuse.plan_iterations=5"
 job() {  # job NAME LIMIT CMD...: its log and exit code under $R
   local name=$1 limit=$2; shift 2
   echo "== $name start $(date +%T)" >> "$R/status"
   timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
 }
-IKL="--set reuse.anchor=ik_local --set reuse.plan_every=1 --set reuse.plan_iterations=5"
 stacks() {  # stacks NAME DIR TAPER: theta = 0 on 4 and 8 folds (elbow and ik_local anchors), layer 2 on 4 folds
   [ -f "$2/policy.pt" ] || return
   for n in 4 8; do
@@ -50,6 +51,18 @@ fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then its st
   stacks "$name" "$R/$name" "$taper"
 }
 PIPE=${PIPE:-$REPO/runs/pipe_local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
+if [ "${PART:-1}" = table ]; then  # R=/tmp/rlt: the scaling table's layer 2, ik_local + sub-goal over $PIPE, 3 seeds
+  PIPE=$(cd "$PIPE" && pwd); cd /tmp
+  for n in ${FOLDS:-2 3 4 6 8}; do
+    for s in $SEEDS; do  # shellcheck disable=SC2086
+      job "g${n}_s$s" 1500 $M train global --local "$PIPE" --device $DEV --num-envs $W --iterations $IT_G --seed $s \
+        --set eval_every=25 --set spec.n=$n --set reuse.theta=subgoal $IKL --out "$R/g${n}_s$s" &
+    done
+  done
+  wait
+  echo "== all done $(date +%T)" >> "$R/status"
+  exit 0
+fi
 if [ -f "$PIPE/policy.pt" ]; then
   PIPE=$(cd "$PIPE" && pwd)
   stacks pipe "$PIPE" 0.2 &

@@ -102,17 +102,23 @@ THETA_MODES = ("subgoal", "subgoal_gain", "subgoal_residual", "subgoal_gain_resi
 class ReuseConfig:
     """What the global policy's theta holds per fold and how it drives the frozen local policy."""
 
-    theta: str = "subgoal_residual"  # per fold: sub-goal, + gain on the local action, + residual on it (ablation
-    #                                  in docs/benchmarks.md: residual best at equal budget)
-    anchor: str = "elbow"  # sub-goal = anchor + offset; "goal": the global goal seen from the fold (within reach),
-    #                      "split": 1/(folds ahead) of the way to it, "elbow": split with segments of at
-    #                      least `segment`, zig-zagging toward near goals, "plan": elbow waypoints chained
-    #                      from the mount (fixed in the world while lower folds move), "ik": the fold tips of
-    #                      a damped-least-squares inverse kinematics of the whole chain (see plan_every),
-    #                      "none": the fold's base
-    plan_every: int = 0  # "ik" anchor: re-plan from the measured joint angles every this many control steps; 0 =
-    #                      once per episode, from its start pose [-]
-    plan_iterations: int = 100  # "ik" anchor: damped-least-squares iterations per plan [-]
+    theta: str = "subgoal"  # per fold: sub-goal, + gain on the local action, + residual on it. Sub-goal alone
+    #                         over the ik_local anchor: 3 numbers per fold, half flat PPO's action (validation,
+    #                         CPU, 150 it: 93.5 / 96.3 % on 2 / 4 folds; docs/benchmarks.md §17)
+    anchor: str = "ik_local"  # sub-goal = anchor + offset; "ik_local" (default): fold i's tip of a damped-least-
+    #                      squares plan of the whole chain, in fold i's planned base frame, re-planned from the
+    #                      measured angles every plan_every control steps, the last fold the goal itself (theta = 0
+    #                      on 2 / 4 / 8 folds: 92 / 89 / 33 % against 91 / 52 / 0 % for "elbow", §17); "ik": that
+    #                      plan's fold tips fixed in the world, seen from each fold's current base; "goal": the
+    #                      global goal seen from the fold (within reach), "split": 1/(folds ahead) of the way to it,
+    #                      "elbow": split with segments of at least `segment`, zig-zagging toward near goals,
+    #                      "plan": elbow waypoints chained from the mount (fixed in the world while lower folds
+    #                      move), "none": the fold's base
+    plan_every: int = 1  # "ik" / "ik_local" anchors: re-plan from the measured joint angles every this many control
+    #                      steps; 0 = once per episode, from its start pose (ik_local on 4 folds, theta = 0: 89 %
+    #                      every step, 22 % once) [-]
+    plan_iterations: int = 5  # "ik" / "ik_local": damped-least-squares iterations per plan (a plan from the start
+    #                           pose needs ~100 to converge on 8 folds; re-planned every step, 5) [-]
     segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
