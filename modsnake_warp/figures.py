@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-COLORS = {"reuse": "tab:blue", "reuse_pretrained": "tab:purple", "flat": "tab:orange", "a3c": "tab:green"}
+COLORS = {"reuse": "tab:blue", "reuse_pretrained": "tab:purple", "flat": "tab:orange", "a3c": "tab:green",
+          "ik": "0.35"}
 LABELS = {"reuse": "policy reuse (layer 1 counted)", "reuse_pretrained": "policy reuse, trained fold policy (layer 2 only)",
-          "flat": "flat PPO (DPPO)", "a3c": "A3C"}
+          "flat": "flat PPO (DPPO)", "a3c": "A3C", "ik": "resolved-rate IK (textbook controller, no learning)"}
 #: Bins of the reward trend: per-iteration rewards swing with the phase of the (synchronised) episodes.
 REWARD_BINS = 50
 
@@ -78,6 +79,11 @@ def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | No
     plt, fig, ax = _figure()
     for m in cfg.methods:
         pts = [runs[(m, s)]["points"] for s in cfg.seeds]
+        if base_of(m) == "ik":  # no learning: one evaluation, drawn across the budget
+            color, label, _ = _style(m)
+            ax.axhline(100 * float(np.mean([q[-1]["success_rate"] for q in pts])), color=color, ls="--", lw=1.2,
+                       label=label)
+            continue
         xs, mean, lo, hi = _band([([p["env_steps"] for p in q], [p["success_rate"] for p in q]) for q in pts])
         color, label, ls = _style(m)
         split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)

@@ -383,3 +383,17 @@ def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, c
     assert "∞ (at 90 % at step 0)" in open(tmp_path / "scaling" / "scaling.md").read()
     with open(tmp_path / "scaling" / "scaling.png", "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_ik_method_is_the_textbook_ceiling_with_no_env_steps(tmp_path):
+    """`--methods ik` trains nothing: one held-out point at step 0. Every held-out goal is the tip of a pose inside
+    the limits, so the resolved-rate controller reaches them all on 3 folds in the 2 s episode (measured 100 % on
+    1000 goals for 2..8 folds); a broken Jacobian or a sign error leaves it far from that."""
+    out = str(tmp_path / "ik")
+    assert main(["compare", "--methods", "ik", "--folds", "3", "--seeds", "0", "--eval-episodes", "24",
+                 "--out", out]) == 0
+    with open(os.path.join(out, "ik", "seed0", "curve.json")) as f:
+        run = json.load(f)
+    assert run["env_steps"] == 0 and [p["env_steps"] for p in run["points"]] == [0]
+    assert run["final_success_rate"] == 1.0 and run["median_final_distance_m"] < 1e-3
+    assert os.path.isfile(os.path.join(out, "success.png"))

@@ -1,0 +1,48 @@
+"""Collect layer-2 runs (metrics.json of `modsnake train global`) into one JSON: held-out success, the chosen
+iteration, the validation history, the command's settings.
+
+    python benchmarks/reuse_ik_summary.py RUN_DIR... --out docs/reuse_ik/layer2_cpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+
+def summarize(run: str) -> dict:
+    """One run directory -> its record (the fields a table cell needs)."""
+    with open(os.path.join(run, "metrics.json")) as f:
+        m = json.load(f)
+    with open(os.path.join(run, "config.json")) as f:
+        c = json.load(f)
+    with open(os.path.join(run, "spec.json")) as f:
+        spec = json.load(f)
+    pre = c["preset"]
+    return {
+        "run": os.path.basename(os.path.normpath(run)), "folds": spec["n"], "seed": m["seed"],
+        "num_envs": pre["num_envs"], "processes": pre.get("processes"), "iterations": m["iterations"],
+        "env_steps": m["env_steps"], "reuse": c.get("reuse"), "held_out_success": m["success_rate"],
+        "median_final_distance_m": m["median_final_distance_m"], "selected_iteration": m["selected_iteration"],
+        "validation": [[h["iteration"], h["success_rate"]] for h in m["history"]],
+        "train_wall_s": m["train_wall_s"], "device": m["device"],
+    }
+
+
+def main():
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--out", required=True)
+    a = p.parse_args()
+    rows = [summarize(r) for r in a.runs]
+    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+    with open(a.out, "w") as f:
+        json.dump({"runs": rows}, f, indent=1)
+    for r in rows:
+        print(f"{r['run']}: {r['folds']} folds seed {r['seed']}: held-out {100 * r['held_out_success']:.1f} % "
+              f"(iteration {r['selected_iteration']}), best validation {100 * max(v for _, v in r['validation']):.1f} %")
+
+
+if __name__ == "__main__":
+    main()
