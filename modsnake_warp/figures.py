@@ -49,7 +49,8 @@ def _finish(plt, fig, ax, path, title, ylabel, xlabel="environment control steps
     for a in np.atleast_1d(ax):
         a.set_xlabel(xlabel)
         a.grid(alpha=0.3)
-        a.legend(loc="best", fontsize=8)
+        if a.get_legend_handles_labels()[0]:  # an ik-only comparison has no reward curve
+            a.legend(loc="best", fontsize=8)
     np.atleast_1d(ax)[0].set_ylabel(ylabel)
     (fig.suptitle if np.ndim(ax) else ax.set_title)(title, fontsize=10)
     fig.tight_layout()
