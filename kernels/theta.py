@@ -33,9 +33,9 @@ class Anchor(IntEnum):
     IK = 5
     """Waypoints of a whole-chain plan: the fold tips of a damped-least-squares inverse kinematics of all n*k
     joints for the goal (:mod:`modsnake_warp.kernels.ik`), seen from the fold's current base (pulled inside its
-    reach), plus the fold's offset. Consistent by construction: a fold that reaches its waypoint puts the next
-    fold's base where the plan has it (its position; the fold may arrive turned otherwise), and the last waypoint
-    is the goal."""
+    reach), plus the fold's offset. A fold that reaches its waypoint puts the next fold's base where the plan has
+    it (its position; the fold may arrive turned otherwise), and the last waypoint is the plan's tip: the goal
+    once the plan has converged (ReuseConfig.plan_iterations)."""
     IK_LOCAL = 6
     """The same plan's fold tips each in its fold's *planned* base frame, plus the offset: what the plan asks of
     the fold's own joints, blind to where the folds below actually are (re-planning from the measured angles,

@@ -228,6 +228,16 @@ def _global_preset(cfg: CompareConfig, seed: int):
     return overrides, preset, per_it
 
 
+def _layer2_settings(cfg: CompareConfig) -> dict:
+    """What a reuse run's layer 2 was made with beyond RUN_FIELDS: the resolved ReuseConfig and the θ network, so
+    a finished run of another preset is not read back as today's."""
+    from .envs import ReuseConfig
+
+    _, preset, _ = _global_preset(cfg, 0)
+    actor = preset["runner"]["actor"]
+    return {"reuse": ReuseConfig.from_dict(preset["reuse"]).to_dict(), "hidden_dims": list(actor["hidden_dims"])}
+
+
 def _layer2(out: str, local_dir: str, cfg: CompareConfig, seed: int, device: str, say, offset: int) -> tuple:
     """Layer 2 over the frozen policy in ``local_dir`` for the whole iterations left of the budget after
     ``offset`` steps: (its Curve, its metrics)."""
@@ -357,13 +367,14 @@ def _run_ik(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
     from .controllers import IKConfig, ResolvedRateIK
     from .envs import FlatEnv, ReachConfig
     from .evaluate import HELD_OUT_SEED, run_episodes
-    from .spec import SnakeSpec
+    from .train.presets import load_preset
 
-    spec = SnakeSpec(**_spec_overrides(cfg)["spec"])
+    spec = snake_of(cfg)
+    # The flat baseline's task (its episode, success rule), as its held-out evaluation runs it, with targets.
+    task = dataclasses.replace(ReachConfig.from_dict(load_preset("flat")["reach"]).held_out(), action_mode="absolute")
     ik = IKConfig()
     say(f"[compare] ik seed {seed}: {cfg.eval_episodes} held-out goals on {spec.n} folds -> {out}")
-    env = FlatEnv(spec, ReachConfig(action_mode="absolute"), num_envs=cfg.eval_episodes, device=device,
-                  seed=HELD_OUT_SEED)
+    env = FlatEnv(spec, task, num_envs=cfg.eval_episodes, device=device, seed=HELD_OUT_SEED)
     t0 = time.time()
     r = run_episodes(env, ResolvedRateIK(env, ik).act)
     point = {"env_steps": 0, "success_rate": r["success_rate"], "mean_final_distance_m": r["mean_final_distance_m"],
@@ -391,10 +402,16 @@ def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
     """Whether a finished run's curve.json was made with ``cfg`` (runs from before --folds are 2-fold)."""
     if any(_recorded(done, k) != getattr(cfg, k) for k in _fields_of(base)):
         return False
+    if base in ("reuse", "reuse_pretrained") and done.get("layer2") != _layer2_settings(cfg):
+        return False  # run with another layer-2 preset (e.g. before ik_local became the default anchor)
     if base == "reuse":
         return done.get("local_iterations") == cfg.local_iterations
     if base == "reuse_pretrained":
         return cfg.local_dir is not None and done.get("local_dir") == os.path.abspath(cfg.local_dir)
+    if base == "ik":
+        from .controllers import IKConfig
+
+        return done.get("ik") == IKConfig().to_dict()
     return True
 
 
@@ -420,7 +437,8 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
     res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
                num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None,
-               k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device)
+               k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device,
+               **({"layer2": _layer2_settings(cfg)} if base in ("reuse", "reuse_pretrained") else {}))
     write_json(path, res)
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
         f"{res['env_steps'] / 1e6:.2f}M steps ({res['total_wall_s']:.0f} s)")
@@ -514,7 +532,8 @@ def discover(out: str, methods=None, seeds=None) -> CompareConfig:
         found = {k: r for k, r in found.items() if k[1] in seeds}
     if not found:
         raise ConfigError(f"--methods/--seeds: none of {out}'s runs match, allowed: a method and seed it holds")
-    first = next(iter(found.values()))
+    # The comparison's fields from a run that uses them (ik ignores the budget, A3C the worlds).
+    first = next((r for (m, _), r in found.items() if "budget" in _fields_of(m)), next(iter(found.values())))
     for field in RUN_FIELDS:
         values = sorted({json.dumps(_recorded(r, field)) for (m, _), r in found.items()
                          if field in _fields_of(m)})

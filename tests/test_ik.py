@@ -60,3 +60,32 @@ def test_iterations_compose_and_converge(device):
     q, tip = run_kernel(spec, q0, goals, device, iterations=200)
     assert np.all(np.linalg.norm(tip - goals, axis=1) < 2e-3)
     assert np.all(q >= spec.target_low - 1e-6) and np.all(q <= spec.target_high + 1e-6)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_joint_limits_hold_where_the_goal_asks_past_them(device):
+    """A goal just behind the base of one fold needs more bend than the limits allow: the angles stop at the
+    target range's bounds, and a step from there still matches the clipped reference."""
+    spec = SnakeSpec(n=1, k=6)
+    goals = np.array([[-0.05, 0.0, 0.02], [-0.1, 0.05, 0.0]])
+    q0 = np.full((2, spec.dof), 0.3)
+    q, _ = run_kernel(spec, q0, goals, device, iterations=300)
+    assert np.all(q >= spec.target_low - 1e-6) and np.all(q <= spec.target_high + 1e-6)
+    assert np.any(np.isclose(np.abs(q), spec.target_high, atol=1e-6))  # some joint is held at its bound
+    got, _ = run_kernel(spec, q.astype(np.float64), goals, device, iterations=1)
+    for w in range(2):
+        want = dls_step_reference(spec, q[w].astype(np.float64), goals[w], 0.05, 0.1, 1.0, spec.target_low,
+                                  spec.target_high)
+        assert_allclose(got[w], want, atol=2e-5)
+
+
+def test_ik_settings_and_controller_refuse_bad_input():
+    from modsnake_warp.controllers import IKConfig, ResolvedRateIK
+    from modsnake_warp.envs import FlatEnv
+    from modsnake_warp.validate import ConfigError
+
+    for bad in ({"damping": 0.0}, {"max_error": -1.0}, {"gain": 3.0}, {"iterations": 0}):
+        with pytest.raises(ConfigError, match=f"IKConfig.{next(iter(bad))}"):
+            IKConfig(**bad)
+    with pytest.raises(ConfigError, match="ReachConfig.action_mode"):
+        ResolvedRateIK(FlatEnv(SnakeSpec(n=1), num_envs=1))

@@ -291,3 +291,42 @@ def test_ik_local_anchor_replans_from_the_measured_angles(tiny_local_dir):
             if np.linalg.norm(a_i) > 0.57:
                 a_i = a_i * 0.57 / np.linalg.norm(a_i)
             assert_allclose(env.subgoal[w, i].numpy(), a_i + cfg.subgoal_scale * th[w, i], atol=2e-4)
+
+
+def test_ik_local_plan_every_counts_from_each_episode_start_and_masks_keep_other_worlds(tiny_local_dir):
+    """plan_every=3: planned at the reset (step 0) and before control steps 3, 6, ...; not in between. A partial
+    re-plan leaves the other worlds' plans as they were."""
+    local = load_policy_dir(tiny_local_dir)
+    cfg = ReuseConfig(theta="subgoal", anchor="ik_local", plan_every=3, plan_iterations=3)
+    env = ReuseEnv(SnakeSpec(n=2), local, reuse=cfg, num_envs=2, seed=4)
+    goal0 = [(np.linalg.inv(chain_frames(env.spec, np.zeros(12))[0][0]) @ np.append(g, 1.0))[:3]
+             for g in env.goal_world().numpy()]
+    gen = torch.Generator().manual_seed(2)
+    q_at = []
+    for t in range(5):
+        q_at.append(env.sim.joint_q.clone().double().numpy())
+        env.step(torch.randn(2, env.num_actions, generator=gen))
+        planned_from = q_at[3] if t >= 3 else np.zeros((2, 12))  # the start pose is straight
+        for w in range(2):
+            want = plan_chords_reference(env.spec, planned_from[w], goal0[w], 3)
+            assert_allclose(env.waypoint[w].numpy(), want, atol=2e-4)
+    before = env.waypoint.clone()
+    env._plan(torch.tensor([False, True]))
+    assert torch.equal(env.waypoint[0], before[0])
+    want = plan_chords_reference(env.spec, env.sim.joint_q[1].double().numpy(), goal0[1], 3)
+    assert_allclose(env.waypoint[1].numpy(), want, atol=2e-4)
+
+
+def test_plan_settings_and_the_taper_over_absolute_actions_are_refused(tmp_path):
+    from modsnake_warp.train.driver import train_local
+
+    for bad in ({"plan_every": -1}, {"plan_iterations": 0}, {"plan_every": 1.5}):
+        with pytest.raises(ConfigError, match=f"ReuseConfig.{next(iter(bad))}"):
+            ReuseConfig(**bad)
+    out = str(tmp_path / "abs")
+    train_local(out, overrides={"num_envs": 8, "iterations": 1, "eval_every": 0, "eval_episodes": 8,
+                                "reach": {"action_mode": "absolute"}}, quiet=True)
+    local = load_policy_dir(out)
+    with pytest.raises(ConfigError, match="ReuseConfig.taper"):
+        ReuseEnv(SnakeSpec(n=2), local, reuse=ReuseConfig(taper=0.2), num_envs=2)
+    ReuseEnv(SnakeSpec(n=2), local, reuse=ReuseConfig(taper=0.0), num_envs=2)  # allowed without it

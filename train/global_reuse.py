@@ -18,8 +18,9 @@ PRESET = {
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
         num_steps_per_env=16,  # global steps (each = reuse.decimation control steps)
-        # theta = 0 is the anchors' prior (87 % zero-theta success on 2x6, measured): start the policy there,
-        # and explore little: theta noise of std 0.05 alone took the prior from 62 % to 35 % (split anchor).
+        # theta = 0 is the anchors' prior (ik_local: 92 / 89 % on 2 / 4 folds at theta = 0, docs §17): start the
+        # policy there, and explore little (chosen with the old split / elbow anchors: theta noise of std 0.05
+        # alone took the split prior from 62 % to 35 %; not re-chosen for ik_local).
         zero_init_actor_output=True,
         init_std=0.05,
         hidden_dims=[256, 256],

@@ -33,7 +33,9 @@ def make_bench_env(kind: str, spec, worlds: int, device: str, local=None, proces
         raise ConfigError(f"bench env: got {kind!r}, allowed: {ENV_KINDS}")
     entry = STAGES[STAGE_OF[kind]]
     stage_spec = entry.spec_of(spec)
-    # every env with its default task; build_env reads "reuse" as a saved run's, so resolve the defaults here
+    # every env with its default task; build_env reads "reuse" as a saved run's, so resolve the defaults here (the
+    # ik_local anchor since 2026-12-17: its plan kernel runs every control step, so ReuseEnv figures measured
+    # before then, with the elbow anchor, are not of today's default)
     defaults = {"reach": {}, "reuse": ReuseConfig().to_dict()}
     if processes > 1:
         from ..envs.multiproc import EnvFactory, ProcessVecEnv

@@ -117,8 +117,9 @@ class ReuseConfig:
     plan_every: int = 1  # "ik" / "ik_local" anchors: re-plan from the measured joint angles every this many control
     #                      steps; 0 = once per episode, from its start pose (ik_local on 4 folds, theta = 0: 89 %
     #                      every step, 22 % once) [-]
-    plan_iterations: int = 5  # "ik" / "ik_local": damped-least-squares iterations per plan (a plan from the start
-    #                           pose needs ~100 to converge on 8 folds; re-planned every step, 5) [-]
+    plan_iterations: int = 5  # "ik" / "ik_local": damped-least-squares iterations per plan, each moving the tip at
+    #                           most 0.1 m: re-planned every step 5 suffice; a single plan (plan_every 0) needs ~100
+    #                           to converge on 8 folds (validation goals: 67 % within 2 cm at 50, 100 % at 100) [-]
     segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 import warp as wp
 
+from ..controllers import IKConfig
 from ..kernels.ik import launch_eval_fold_tips_of_angles, launch_step_chain_ik
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
@@ -53,10 +54,11 @@ class ReuseEnv(SnakeReachBase):
         wd = self.sim.device
         self._raw_theta = wp.zeros_like(self._policy_action)
         self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
-        self._waypoint = wp.zeros((W, n), dtype=wp.vec3, device=wd)  # the "ik" anchor's plan, mount frame
+        # The "ik" / "ik_local" anchors' plan [W, n]: fold tips in the mount frame (ik) or each in its fold's planned
+        # base frame (ik_local); the plan's angles [W*D] and tip [W].
+        self._waypoint = wp.zeros((W, n), dtype=wp.vec3, device=wd)
         self._q_plan = wp.zeros(W * spec.dof, dtype=float, device=wd)
         self._plan_tip = wp.zeros(W, dtype=wp.vec3, device=wd)
-        self._control_step = 0
         self._gain = wp.ones((W, n), dtype=float, device=wd)
         self._residual = wp.zeros(W * n * k, dtype=float, device=wd)
         self._local_obs = wp.zeros((W * n, fold_obs_dim(k)), dtype=float, device=wd)
@@ -84,10 +86,16 @@ class ReuseEnv(SnakeReachBase):
         total = torch.zeros(self.num_envs, device=self.device)
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
-        for _ in range(r.decimation):
-            if r.anchor_code in (Anchor.IK, Anchor.IK_LOCAL) and r.plan_every and self._control_step % r.plan_every == 0:
-                self._plan()
-            self._control_step += 1
+        for sub in range(r.decimation):
+            if r.anchor_code in (Anchor.IK, Anchor.IK_LOCAL) and r.plan_every:
+                # Per world, counted from its own episode start (a world restarted after diverging keeps its
+                # rhythm); every step at the default plan_every = 1. Step 0 was planned by the reset.
+                t = self.episode_length_buf * r.decimation + sub
+                due = (t % r.plan_every == 0) & (t > 0)
+                if r.plan_every == 1:
+                    self._plan() if bool(due.all()) else self._plan(due)
+                elif bool(due.any()):
+                    self._plan(due)
             # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
             # each fold's moving base) follow the snake instead of lagging a global step behind.
             self._decode_theta(self._raw_theta)
@@ -123,15 +131,16 @@ class ReuseEnv(SnakeReachBase):
         return self._finish_step(total / r.decimation, log)
 
     def _plan(self, mask: torch.Tensor | None = None) -> None:
-        """The "ik" anchor's waypoints of the worlds in ``mask`` [W] bool (all if None): the whole chain's
+        """The "ik" / "ik_local" anchors' plan of the worlds in ``mask`` [W] bool (all if None): the whole chain's
         damped-least-squares solution for the goal from the measured joint angles (a fresh episode's start pose),
-        its fold tips in the mount frame."""
-        sp, s = self.spec, self.sim
+        with :class:`~modsnake_warp.controllers.IKConfig`'s step settings; its fold tips in the mount frame (ik) or
+        each in its fold's planned base frame (ik_local)."""
+        sp, s, ik = self.spec, self.sim, IKConfig()
         if mask is not None:
             kept = self.waypoint.clone()
         launch_step_chain_ik(
             q_in=s.joint_q_wp, axes=self._axes, goal=self._goal_mount.flatten(), link_length=sp.link_length,
-            damping=0.05, max_error=0.1, gain=1.0, low=sp.target_low, high=sp.target_high,
+            damping=ik.damping, max_error=ik.max_error, gain=ik.gain, low=sp.target_low, high=sp.target_high,
             iterations=self.reuse.plan_iterations, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
         )
         launch_eval_fold_tips_of_angles(q=self._q_plan, axes=self._axes, k=sp.k, link_length=sp.link_length,
