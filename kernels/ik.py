@@ -22,6 +22,21 @@ def joint_frame(T: wp.transform, axis_code: int, angle: float):
     return T * wp.transform(wp.vec3(0.0), wp.quat_from_axis_angle(axis_vector(axis_code), angle))
 
 
+@wp.func
+def chain_tip(q: wp.array[float], q0: int, axes: wp.array[wp.int32], step: wp.transform):
+    """q[q0 : q0 + D] rad -> the chain's tip (mount frame)."""
+    T = wp.transform_identity()
+    for j in range(axes.shape[0]):
+        T = joint_frame(T, axes[j], q[q0 + j]) * step
+    return wp.transform_get_translation(T)
+
+
+@wp.func
+def jacobian_column(L: wp.transform, axis_code: int, p_tip: wp.vec3):
+    """L a link frame (mount frame), p_tip the tip -> the tip position's Jacobian column of that link's joint."""
+    return wp.cross(wp.transform_vector(L, axis_vector(axis_code)), p_tip - wp.transform_get_translation(L))
+
+
 @wp.kernel
 def step_chain_ik(
     q_in: wp.array[float],
@@ -48,10 +63,7 @@ def step_chain_ik(
         q_out[q0 + j] = q_in[q0 + j]
     for _it in range(iterations):
         # Pass 1: the tip at the current angles.
-        T = wp.transform_identity()
-        for j in range(D):
-            T = joint_frame(T, axes[j], q_out[q0 + j]) * step
-        p_tip = wp.transform_get_translation(T)
+        p_tip = chain_tip(q_out, q0, axes, step)
         e = goal[env] - p_tip
         d = wp.length(e)
         if d > max_error:
@@ -61,22 +73,19 @@ def step_chain_ik(
         T = wp.transform_identity()
         for j in range(D):
             L = joint_frame(T, axes[j], q_out[q0 + j])
-            c = wp.cross(wp.transform_vector(L, axis_vector(axes[j])), p_tip - wp.transform_get_translation(L))
+            c = jacobian_column(L, axes[j], p_tip)
             A += wp.outer(c, c)
             T = L * step
         y = wp.inverse(A + damping * damping * wp.identity(n=3, dtype=float)) * e
-        # Pass 3: q_j += gain * c_j . y, the columns taken at the angles before this update.
+        # Pass 3: q_j += gain * c_j . y, the columns recomputed at the angles before this update (a kernel
+        # cannot keep D of them: D is known only at launch).
         T = wp.transform_identity()
         for j in range(D):
             qj = q_out[q0 + j]
             L = joint_frame(T, axes[j], qj)
-            c = wp.cross(wp.transform_vector(L, axis_vector(axes[j])), p_tip - wp.transform_get_translation(L))
-            q_out[q0 + j] = wp.clamp(qj + gain * wp.dot(c, y), low, high)
+            q_out[q0 + j] = wp.clamp(qj + gain * wp.dot(jacobian_column(L, axes[j], p_tip), y), low, high)
             T = L * step
-    T = wp.transform_identity()
-    for j in range(D):
-        T = joint_frame(T, axes[j], q_out[q0 + j]) * step
-    tip[env] = wp.transform_get_translation(T)
+    tip[env] = chain_tip(q_out, q0, axes, step)
 
 
 def launch_step_chain_ik(

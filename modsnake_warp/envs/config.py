@@ -157,6 +157,11 @@ class ReuseConfig:
         return "residual" in self.theta
 
     @property
+    def plans(self) -> bool:
+        """Its anchor reads a whole-chain IK plan ("ik", "ik_local")."""
+        return self.anchor_code in (Anchor.IK, Anchor.IK_LOCAL)
+
+    @property
     def anchor_code(self) -> Anchor:
         """The kernel's code of :attr:`anchor`."""
         return Anchor[self.anchor.upper()]

@@ -87,15 +87,13 @@ class ReuseEnv(SnakeReachBase):
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         for sub in range(r.decimation):
-            if r.anchor_code in (Anchor.IK, Anchor.IK_LOCAL) and r.plan_every:
+            if r.plans and r.plan_every:
                 # Per world, counted from its own episode start (a world restarted after diverging keeps its
                 # rhythm); every step at the default plan_every = 1. Step 0 was planned by the reset.
                 t = self.episode_length_buf * r.decimation + sub
                 due = (t % r.plan_every == 0) & (t > 0)
-                if r.plan_every == 1:
-                    self._plan() if bool(due.all()) else self._plan(due)
-                elif bool(due.any()):
-                    self._plan(due)
+                if bool(due.any()):
+                    self._plan(None if bool(due.all()) else due)
             # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
             # each fold's moving base) follow the snake instead of lagging a global step behind.
             self._decode_theta(self._raw_theta)
@@ -172,7 +170,7 @@ class ReuseEnv(SnakeReachBase):
     def _on_reset(self, mask: torch.Tensor) -> None:
         if not hasattr(self, "_subgoal"):
             return  # first reset inside the base constructor runs before the reuse buffers exist
-        if self.reuse.anchor_code in (Anchor.IK, Anchor.IK_LOCAL):
+        if self.reuse.plans:
             self._plan(mask)
         # Sub-goals of a fresh episode: the anchors of a zero theta.
         self._decode_theta(self._policy_action)
