@@ -79,3 +79,15 @@ def check_run_fits(*, device: str, worlds: int, links: int, steps: int, obs_dim:
             f"{max(fit, 0)} worlds or fewer (or fewer preset.eval_episodes / runner.num_steps_per_env)"
         )
     return need
+
+
+def check_eval_fits(*, device: str, episodes: int, links: int, available: float | None = None) -> float:
+    """Raise ConfigError naming --episodes if an evaluation env of ``episodes`` worlds (one per held-out goal) of
+    ``links`` links would not fit in what ``device`` has free; returns the estimate [B]."""
+    need = MARGIN * env_bytes(episodes, links)
+    free = available_bytes(device) if available is None else available
+    if free is not None and need > free:
+        raise ConfigError(f"--episodes: {episodes} goals (one world each) of {links} links need about "
+                          f"{need / 1e9:.1f} GB, {device} has {free / 1e9:.1f} GB free; allowed: about "
+                          f"{max(int(episodes * free / need), 0)} or fewer")
+    return need

@@ -10,11 +10,18 @@ import sys
 from .bench.cli import add_bench_command
 from .envs.stages import STAGES
 from .render import add_render_command
-from .runtime import parse_sets, positive_int, setup_runtime, step_count
+from .runtime import parse_sets, positive_int, seed_int, setup_runtime, step_count
 from .usd.cli import add_usd_commands
-from .validate import ConfigError
+from .validate import MAX_SEED, ConfigError
 
 QUICK = {"num_envs": 64, "iterations": 4, "eval_every": 0, "eval_episodes": 64}
+
+
+def out_dir(flag: str, value) -> str:
+    """An output directory flag's value; ConfigError naming ``flag`` for an empty one (argparse passes "" on)."""
+    if not value:
+        raise ConfigError(f"{flag}: got {value!r}, allowed: a directory path")
+    return value
 
 
 def cmd_train(args) -> int:
@@ -25,7 +32,7 @@ def cmd_train(args) -> int:
     entry = get_stage(args.stage)
     if not entry.needs_local and args.local is not None:
         raise ConfigError("--local: only for 'train global' (the frozen layer-1 policy it reuses)")
-    out = args.out or os.path.join("runs", args.stage)
+    out = os.path.join("runs", args.stage) if args.out is None else out_dir("--out", args.out)
     if entry.trainer == "a3c":
         from .train.driver import train_a3c_stage
 
@@ -65,18 +72,22 @@ def cmd_eval(args) -> int:
 
 def cmd_pipeline(args) -> int:
     from .evaluate import evaluate_policy_dir
-    from .train.driver import train_global, train_local
+    from .train.driver import check_stage, train_global, train_local
 
     device = setup_runtime(args.device)
-    out = args.out
+    out = out_dir("--out", args.out)
     overrides = dict(QUICK) if args.quick else {}
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
+    global_overrides = {**overrides, "spec": {"n": args.folds}}
+    # Both stages checked before layer 1 trains: a bad layer-2 setting must not cost minutes and leave a folder.
+    check_stage("local", local_dir, device=device, overrides=overrides, seed=args.seed, force=args.force)
+    check_stage("global", global_dir, device=device, overrides=global_overrides, seed=args.seed, force=args.force,
+                local_pending=True)
     print(f"[pipeline] layer 1: the local fold policy -> {local_dir}", flush=True)
     lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed, force=args.force)
     print(f"[pipeline] layer 2: the global theta policy over the frozen local one on {args.folds} folds -> "
           f"{global_dir}", flush=True)
-    train_global(global_dir, local_dir, device=device, overrides={**overrides, "spec": {"n": args.folds}},
-                 seed=args.seed, force=args.force)
+    train_global(global_dir, local_dir, device=device, overrides=global_overrides, seed=args.seed, force=args.force)
     from .train.ppo import dist_ranks
 
     if dist_ranks()[0] != 0:
@@ -100,6 +111,7 @@ def cmd_compare(args) -> int:
     def say(*a):
         print(*a, flush=True)
 
+    out_dir("--out", args.out)
     if args.scaling:  # a report over several finished comparisons: no training, no runtime
         scaling_report(args.scaling, args.out, say)
         return 0
@@ -145,6 +157,14 @@ def version_line() -> str:
     return f"modsnake {v('modsnake-warp')} ({deps})"
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse without prefix matching (``--num-env`` is not taken for ``--num-envs``); its sub-commands too."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+
 class _Version(argparse.Action):
     """``--version`` on one line (argparse's own action wraps it at the terminal width)."""
 
@@ -154,7 +174,7 @@ class _Version(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
+    p = _Parser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
     p.add_argument("--version", action=_Version, nargs=0, help="print the version (and the key libraries') and exit")
     p.add_argument("--verbose", action="store_true",
                    help="show the libraries' routine notices (Warp's missing-CUDA-driver line, rsl-rl's git diff)")
@@ -164,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.add_argument("--quick", action="store_true", help="a small version for smoke tests (seconds, not minutes)")
     pipe.add_argument("--out", default="runs/pipeline", help="output directory (default runs/pipeline)")
     pipe.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
-    pipe.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+    pipe.add_argument("--seed", type=seed_int("--seed"), default=None, help="training seed (default: the preset's)")
     pipe.add_argument("--folds", type=positive_int("--folds"), default=2,
                       help="folds n of the snake layer 2 reuses the fold policy on (default 2)")
     pipe.add_argument("--force", action="store_true", help="replace the policies a finished pipeline left in OUT")
@@ -181,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
         st.add_argument("--local", default=None, metavar="DIR",
                         help="the layer-1 policy directory to reuse (required)" if entry.needs_local else argparse.SUPPRESS)
         st.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
-        st.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's)")
+        st.add_argument("--seed", type=seed_int("--seed"), default=None, help="training seed (default: the preset's)")
         st.add_argument("--num-envs", type=positive_int("--num-envs"), default=None,
                         help="parallel worlds" if ppo else argparse.SUPPRESS)
         st.add_argument("--iterations", type=positive_int("--iterations"), default=None,
@@ -197,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals")
     ev.add_argument("--policy", required=True, help="a directory written by 'modsnake train'")
     ev.add_argument("--episodes", type=positive_int("--episodes"), default=1000, help="held-out goals (default 1000)")
-    ev.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed)")
+    ev.add_argument("--seed", type=seed_int("--seed"), default=None, help="goal stream seed (default: the held-out seed)")
     ev.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--per-episode", action="store_true", help="include every final distance in the JSON")
@@ -215,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="held-out evaluation interval in env steps (default 1e6)")
     cp.add_argument("--eval-episodes", type=positive_int("--eval-episodes"), default=None,
                     help="held-out goals per evaluation (default 500)")
-    cp.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default 0 1 2)")
+    cp.add_argument("--seeds", type=seed_int("--seeds", MAX_SEED // 1000), nargs="+", default=None, help="training seeds (default 0 1 2)")
     cp.add_argument("--methods", nargs="+", default=None,
                     help="any of reuse, reuse:N (N layer-1 iterations), reuse_pretrained (layer 2 over --local), "
                          "flat, a3c, ik (the textbook controller: resolved-rate IK, no learning, one held-out evaluation "

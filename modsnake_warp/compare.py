@@ -99,6 +99,8 @@ class CompareConfig:
             v.int_in_range("--num-envs", self.num_envs, 1, MAX_WORLDS)
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
+        for seed in self.seeds:  # a3c runs seed each worker at seed * 1000 + r (train/a3c.py)
+            v.int_in_range("--seeds", seed, 0, v.MAX_SEED // 1000)
         bad = [m for m in self.methods if not _valid_method(m)]
         if bad or not self.methods or len(set(self.methods)) != len(self.methods):
             raise ConfigError(f"--methods: got {list(self.methods)}, allowed: distinct names from {list(METHODS)}, "

@@ -58,11 +58,18 @@ def run_episodes(env, act) -> dict:
 def evaluate_policy_dir(path: str, episodes: int, seed: int | None, device: str, spec_overrides=None) -> dict:
     """Evaluate the deterministic policy in ``path`` on ``episodes`` held-out goals (see `modsnake eval`), on its
     own snake or on one with ``spec_overrides`` (refused if its folds then differ from the trained ones)."""
+    from . import validate as v
+    from .budget import check_eval_fits
     from .envs.stages import policy_env
     from .policy_io import load_policy_dir
+    from .train.presets import MAX_WORLDS
 
+    v.int_in_range("--episodes", episodes, 1, MAX_WORLDS)
+    if seed is not None:
+        v.int_in_range("--seed", seed, 0, v.MAX_SEED)
     pol = load_policy_dir(path, device)
     spec = pol.spec.replace(**spec_overrides) if spec_overrides else pol.spec
+    check_eval_fits(device=device, episodes=episodes, links=spec.dof)
     env = policy_env(pol, spec, episodes, device, HELD_OUT_SEED if seed is None else seed)
     res = run_episodes(env, lambda obs: pol.policy(obs["policy"]))
     res.update(policy=path, stage=pol.stage, seed=HELD_OUT_SEED if seed is None else seed)

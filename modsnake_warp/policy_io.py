@@ -87,7 +87,7 @@ def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int
     if stage == "local":
         return fold_obs_dim(spec.k), spec.k
     if stage == "global":
-        P = ReuseConfig.from_saved(config.get("reuse", {})).theta_per_fold(spec.k)
+        P = ReuseConfig.from_saved(config["reuse"]).theta_per_fold(spec.k)
         return global_obs_dim(spec.n, spec.k, P), spec.n * P
     return global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # flat and a3c act on every joint
 
@@ -119,21 +119,29 @@ def load_policy_dir(path: str, device: str = "cpu", flag: str = "--policy") -> P
         raise ConfigError(f"{flag}: {path} is not a directory, allowed: a directory written by 'modsnake train'")
     config_file, spec_file = os.path.join(path, "config.json"), os.path.join(path, "spec.json")
     config = read_object(config_file, "config.json")
-    stage = config.get("stage", "local")
+    if "stage" not in config:
+        raise ConfigError(f"policy: {config_file}: missing field 'stage', allowed: one of {POLICY_STAGES} (the files "
+                          "'modsnake train' writes)")
+    stage = config["stage"]
     if stage not in POLICY_STAGES:
         raise ConfigError(f"policy: {config_file}: stage is {stage!r}, allowed: {POLICY_STAGES}")
     try:
-        spec = SnakeSpec.from_dict(read_object(spec_file, "spec.json"))
+        spec = SnakeSpec.from_saved(read_object(spec_file, "spec.json"))
     except ConfigError as e:
         if str(e).startswith("policy: "):
             raise
         raise ConfigError(f"policy: {spec_file}: {e}") from None
     try:
-        reach = ReachConfig.from_dict(config.get("reach", {}))
+        if "reach" not in config:
+            raise ConfigError("missing section 'reach', allowed: the task the run trained on (the files 'modsnake "
+                              "train' writes)")
+        reach = ReachConfig.from_saved(config["reach"])
         if stage == "global":
             from .envs.config import ReuseConfig
 
-            ReuseConfig.from_saved(config.get("reuse", {}))
+            if "reuse" not in config:
+                raise ConfigError("missing section 'reuse', allowed: the theta settings the run trained with")
+            ReuseConfig.from_saved(config["reuse"])
     except ConfigError as e:
         raise ConfigError(f"policy: {config_file}: {e}") from None
     if stage == "local" and spec.n != 1:

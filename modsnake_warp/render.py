@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from .runtime import seed_int
 from .spec import SnakeSpec
 from .validate import ConfigError, out_file
 
@@ -28,6 +29,8 @@ if TYPE_CHECKING:
 #: Extensions ``render`` writes.
 RENDER_EXTENSIONS = (".gif", ".mp4")
 GOAL_COLOR = (0.90, 0.10, 0.10)
+#: Most frames of one animation (two minutes at the default rate): a typo in --seconds fails at once.
+MAX_FRAMES = 3000
 DEFAULT_FPS = 25  # frames per second of the animation (every second control step at 50 Hz) [1/s]
 
 
@@ -216,6 +219,9 @@ def render_rollout(policy_dir: str | None, out: str, *, envs: int = 1, seconds: 
         seconds = env.max_episode_length * getattr(env, "control_steps_per_step", 1) / hz
     steps = rollout_steps(seconds, hz)
     every = max(1, round(hz / fps))
+    if steps // every + 1 > MAX_FRAMES:
+        raise ConfigError(f"--seconds: got {seconds!r}, {steps // every + 1} frames at {hz / every:g} fps, allowed: "
+                          f"at most {MAX_FRAMES} frames (about {MAX_FRAMES * every / hz:.0f} s)")
     rec = record_render(env, act, steps, every, stage)
     frames = write_animation(draw_frames(rec, size_px), path, max(1, round(hz / every)))
     return {"path": path, "frames": frames, "fps": max(1, round(hz / every)), "stage": stage, "n": rec.spec.n,
@@ -246,7 +252,7 @@ def add_render_command(subparsers) -> None:
     r.add_argument("--fps", type=int, default=DEFAULT_FPS, help=f"frames per second (default {DEFAULT_FPS})")
     r.add_argument("--size", type=int, default=360, help="panel size [px] (default 360)")
     r.add_argument("--device", default="cpu", help="cpu or cuda:N for the rollout (default cpu; drawing is CPU)")
-    r.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed of eval)")
+    r.add_argument("--seed", type=seed_int("--seed"), default=None, help="goal stream seed (default: the held-out seed of eval)")
     r.add_argument("--stage", default=None, help="env to roll out (default: the policy's stage; for --random "
                                                  "local, or flat with --folds > 1)")
     r.add_argument("--folds", type=int, default=None, help="folds n (default: the policy's, 1 for --random)")

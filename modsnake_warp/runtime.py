@@ -13,7 +13,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Iterable
 
-from .validate import ConfigError
+from .validate import MAX_SEED, ConfigError
 
 #: Environment variable that turns the libraries' routine console notices back on (``modsnake --verbose`` sets
 #: it, so child processes, env workers and A3C workers inherit it).
@@ -80,31 +80,49 @@ def setup_runtime(device: str) -> str:
     return resolve_device(device)
 
 
-def positive_int(flag: str) -> Callable[[str], int]:
-    """An argparse ``type`` for an integer >= 1; its error names ``flag``."""
+# The argparse ``type`` functions below take the flag for their callers' sake but leave it out of the message:
+# argparse already starts it with "argument --flag:".
+def positive_int(flag: str, high: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer >= 1 (and <= ``high`` if given)."""
+    allowed = f"an integer in [1, {high}]" if high is not None else "an integer >= 1"
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: an integer >= 1") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{flag}: got {value}, allowed: an integer >= 1")
+            raise argparse.ArgumentTypeError(f"got {text!r}, allowed: {allowed}") from None
+        if value < 1 or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"got {value}, allowed: {allowed}")
+        return value
+
+    return parse
+
+
+def seed_int(flag: str, high: int = MAX_SEED) -> Callable[[str], int]:
+    """An argparse ``type`` for a seed: an integer in [0, ``high``] (what torch and Warp's 32-bit streams take)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"got {text!r}, allowed: an integer in [0, {high}]") from None
+        if not 0 <= value <= high:
+            raise argparse.ArgumentTypeError(f"got {value}, allowed: an integer in [0, {high}]")
         return value
 
     return parse
 
 
 def step_count(flag: str) -> Callable[[str], int]:
-    """An argparse ``type`` for a whole number >= 1 that may be written as a float (``1e7``); names ``flag``."""
+    """An argparse ``type`` for a whole number >= 1 that may be written as a float (``1e7``)."""
 
     def parse(text: str) -> int:
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7") from None
+            raise argparse.ArgumentTypeError(f"got {text!r}, allowed: a whole number >= 1, e.g. 1e7") from None
         if not value.is_integer() or value < 1:
-            raise argparse.ArgumentTypeError(f"{flag}: got {text!r}, allowed: a whole number >= 1, e.g. 1e7")
+            raise argparse.ArgumentTypeError(f"got {text!r}, allowed: a whole number >= 1, e.g. 1e7")
         return int(value)
 
     return parse

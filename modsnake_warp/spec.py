@@ -334,3 +334,12 @@ class SnakeSpec:
             raise
         except ConfigError as e:
             raise SpecError(str(e)) from None
+
+    @classmethod
+    def from_saved(cls, d: dict) -> "SnakeSpec":
+        """The snake a saved run trained on (its spec.json, written in full): every field must be there."""
+        try:
+            v.require_fields(cls, d, "SnakeSpec")
+        except ConfigError as e:
+            raise SpecError(str(e)) from None
+        return cls.from_dict(d)

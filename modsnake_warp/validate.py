@@ -5,6 +5,11 @@ from __future__ import annotations
 import math
 import os
 
+#: Largest seed (training, goal streams): Warp's per-world streams take a 32-bit int, and the seeds of ranks and
+#: worker processes are a run's seed plus strides (train.driver.RANK_SEED_STRIDE, envs.multiproc.SEED_STRIDE)
+#: that must fit too.
+MAX_SEED = 2_000_000_000
+
 
 class ConfigError(ValueError):
     """A configuration value (spec, env config, preset, CLI flag, file) is out of range; the message says
@@ -80,6 +85,20 @@ def from_dict(cls, d: dict, where: str):
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {unknown}, allowed: {sorted(known)}")
     return cls(**d)
+
+
+def require_fields(cls, d, where: str, legacy=()) -> None:
+    """A saved config (a run's spec.json or config.json section) must hold every field of dataclass ``cls``
+    except ``legacy`` (fields added after such files were first written, whose old behaviour the loader fills
+    in): a field left to today's default would judge a policy on a task it was not trained on."""
+    import dataclasses
+
+    if not isinstance(d, dict):
+        return  # from_dict's one-line error names what the section must be
+    missing = sorted({f.name for f in dataclasses.fields(cls)} - set(d) - set(legacy))
+    if missing:
+        raise ConfigError(f"{where}: missing field(s) {missing}, allowed: every field the run was trained with "
+                          "(the files 'modsnake train' writes)")
 
 
 def out_file(flag: str, out, extensions) -> str:

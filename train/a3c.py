@@ -54,6 +54,8 @@ class A3CConfig:
         v.in_range("A3CConfig.gamma", self.gamma, 0.0, 1.0)
         v.in_range("A3CConfig.entropy_coef", self.entropy_coef, 0.0, 1.0e3)
         v.in_range("A3CConfig.value_coef", self.value_coef, 0.0, 1.0e3)
+        # worker r seeds its worlds with seed * 1000 + r, which must stay within Warp's 32-bit seeds
+        v.int_in_range("A3CConfig.seed", self.seed, 0, v.MAX_SEED // 1000)
 
 
 class RunningNorm(nn.Module):

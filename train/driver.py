@@ -7,14 +7,15 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 import torch
 
 from modsnake_warp.envs import ReachConfig, ReuseConfig
-from modsnake_warp.envs.stages import STAGES, build_env, get_stage
+from modsnake_warp.envs.stages import STAGES, Stage, build_env, get_stage
 from modsnake_warp.evaluate import HELD_OUT_SEED, VALIDATION_SEED, run_episodes
 from modsnake_warp.export_onnx import export_onnx, export_rsl_policy_onnx
-from modsnake_warp.policy_io import load_policy_dir
+from modsnake_warp.policy_io import PolicyDir, load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
@@ -70,6 +71,69 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
     return build_env(stage, spec, config, num_envs, device, seed, local, held_out=held_out)
 
 
+@dataclass
+class StagePlan:
+    """A PPO stage's run, checked and resolved, before anything is built or written (:func:`check_stage`)."""
+
+    stage: str
+    entry: Stage  # its registry entry
+    preset: dict  # resolved preset
+    spec: SnakeSpec  # the snake it trains on
+    reach: ReachConfig
+    config: dict  # what config.json will hold
+    local: PolicyDir | None  # the frozen local policy (layer 2), None for the others or before layer 1 exists
+    run: RunDir
+
+
+def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
+                num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
+                force: bool = False, local_pending: bool = False, main: bool = True) -> StagePlan:
+    """Every check of a :func:`train_stage` run, nothing built or written: the preset and its flags, the snake,
+    the frozen local policy (not with ``local_pending``: `pipeline` checks layer 2 before layer 1 has trained it),
+    ``out`` (a finished run refused unless ``resume`` or ``force``; a resume must continue the run that is there,
+    with its own settings) and the memory the run needs. Raises ConfigError naming the field or flag."""
+    from modsnake_warp.budget import check_run_fits
+    from modsnake_warp.policy_io import policy_io_sizes
+
+    entry = get_stage(stage)
+    if entry.trainer != "ppo":
+        ppo = tuple(name for name, e in STAGES.items() if e.trainer == "ppo")
+        raise ConfigError(f"stage: got {stage!r}, allowed: {ppo} (train_stage runs PPO stages)")
+    if resume and force:
+        raise ConfigError("--force: not with --resume, allowed: one of them (--resume continues the run in OUT, "
+                          "--force replaces it)")
+    if not isinstance(out, str) or not out:
+        raise ConfigError(f"--out: got {out!r}, allowed: a directory path")
+    preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
+    n_set = preset["spec"].get("n", 1)
+    if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
+        raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "
+                          "fold; the number of folds is set on 'train global' / 'train flat')")
+    spec = stage_spec(stage, preset)
+    reach = ReachConfig.from_dict(preset["reach"])
+    config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
+    local = None
+    if entry.needs_local:
+        if not local_pending:
+            if local_dir is None:
+                raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
+            local = load_policy_dir(local_dir, device, flag="--local")
+            if local.stage != "local":
+                raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
+            local.check_fold_matches(spec)
+        config["reuse"] = preset["reuse"]
+    run = RunDir(out)
+    if resume:
+        run.check_resume(stage, preset, local_dir if entry.needs_local else None)
+    run.check_fresh(resume=resume, force=force)
+    obs_dim, act_dim = policy_io_sizes(stage, spec, config)
+    links = spec.dof * (2 if entry.fold_only and reach.base_motion > 0 else 1)  # a carried fold simulates its carrier
+    check_run_fits(device=device, worlds=preset["num_envs"], links=links, obs_dim=obs_dim, act_dim=act_dim,
+                   steps=preset["runner"]["num_steps_per_env"], eval_worlds=preset["eval_episodes"] if main else 0)
+    return StagePlan(stage=stage, entry=entry, preset=preset, spec=spec, reach=reach, config=config, local=local,
+                     run=run)
+
+
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
                 num_envs=None, iterations=None, resume: bool = False, local_dir: str | None = None,
                 quiet: bool = False, curve=None, force: bool = False) -> dict:
@@ -83,51 +147,19 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     Under ``torchrun`` (WORLD_SIZE > 1) every rank steps its own worlds (its own goal seed; on CUDA its own GPU,
     cuda:LOCAL_RANK) and PPO averages the gradients over ranks; only rank 0 evaluates, prints and writes.
 
-    Every check runs before ``out`` is created: a finished ``out`` (its policy.pt) is refused unless ``resume``
-    or ``force``; so is a run whose buffers would not fit in memory. The exported policy is the best validated
+    Every check (:func:`check_stage`) runs before ``out`` is created. The exported policy is the best validated
     one whose weights this run holds (a resumed run drops a model_best.pt a killed session left behind), and
     metrics.json names its iteration; Ctrl-C saves the checkpoint and exports that policy too."""
-    from modsnake_warp.budget import check_run_fits
-    from modsnake_warp.policy_io import policy_io_sizes
-
     from .ppo import PPOTrainer, dist_ranks
 
-    entry = get_stage(stage)
-    if entry.trainer != "ppo":
-        ppo = tuple(name for name, e in STAGES.items() if e.trainer == "ppo")
-        raise ConfigError(f"stage: got {stage!r}, allowed: {ppo} (train_stage runs PPO stages)")
     rank, local_rank, world = dist_ranks()
     main = rank == 0
     if world > 1 and str(device).startswith("cuda"):
         device = f"cuda:{local_rank}"  # one GPU per rank
-
-    preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
-    n_set = preset["spec"].get("n", 1)
-    if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
-        raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "
-                          "fold; the number of folds is set on 'train global' / 'train flat')")
-    spec = stage_spec(stage, preset)
-    reach = ReachConfig.from_dict(preset["reach"])
-    config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
-    local = None
-    if entry.needs_local:
-        if local_dir is None:
-            raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
-        local = load_policy_dir(local_dir, device, flag="--local")
-        if local.stage != "local":
-            raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
-        config["reuse"] = preset["reuse"]
+    plan = check_stage(stage, out, device=device, overrides=overrides, seed=seed, num_envs=num_envs,
+                       iterations=iterations, resume=resume, local_dir=local_dir, force=force, main=main)
+    entry, preset, spec, config, local, run = plan.entry, plan.preset, plan.spec, plan.config, plan.local, plan.run
     progress = Progress(stage, quiet=quiet or not main)
-    run = RunDir(out)
-    if resume:
-        run.check_resumable()
-        if "reuse" in config:
-            run.check_same_reuse(config["reuse"])
-    run.check_fresh(resume=resume, force=force)
-    obs_dim, act_dim = policy_io_sizes(stage, spec, config)
-    links = spec.dof * (2 if entry.fold_only and reach.base_motion > 0 else 1)  # a carried fold simulates its carrier
-    check_run_fits(device=device, worlds=preset["num_envs"], links=links, obs_dim=obs_dim, act_dim=act_dim,
-                   steps=preset["runner"]["num_steps_per_env"], eval_worlds=preset["eval_episodes"] if main else 0)
 
     torch.manual_seed(preset["seed"])
     t_start = time.time()
@@ -152,7 +184,9 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         assert local_dir is not None
         run.copy_local_policy(local_dir)
         config["local_steps"] = recorded_env_steps(local_dir)
-    if main:
+    if main:  # each session of the run: where it started and on what (a resumed run keeps its earlier ones)
+        config["sessions"] = [*run.saved_sessions(resume), {"from_iteration": trainer.state.iteration,
+                                                             "device": device, "world_size": world}]
         run.write_run(spec, config)
     procs = f" in {preset['processes']} processes" if preset["processes"] > 1 else ""
     solver = getattr(env, "solver_name", None) or getattr(env, "sim").solver_name

@@ -5,7 +5,18 @@ from __future__ import annotations
 import copy
 
 from modsnake_warp.envs.stages import get_stage
-from modsnake_warp.validate import ConfigError, boolean, int_at_least, int_in_range
+from modsnake_warp.validate import (
+    MAX_SEED,
+    ConfigError,
+    at_most,
+    boolean,
+    in_range,
+    int_at_least,
+    int_in_range,
+    non_negative,
+    one_of,
+    positive,
+)
 
 FREE = ("spec", "reach", "reuse", "a3c")  # sections validated by their dataclasses, not by the preset's keys
 
@@ -33,6 +44,9 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
 
 #: Upper bounds of the preset's counts: what a real run could want (a typo such as 1e9 fails at once).
 MAX_WORLDS = 1 << 20  # worlds per process (an H100 runs ~65k; beyond a million is a typo) [-]
+#: Activations rsl-rl 5.5.1's MLPModel resolves (rsl_rl.utils.resolve_nn_activation).
+ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish",
+               "identity")
 
 
 def check_counts(preset: dict) -> None:
@@ -46,5 +60,51 @@ def check_counts(preset: dict) -> None:
     int_in_range("preset.eval_episodes", preset["eval_episodes"], 1, MAX_WORLDS)
     int_in_range("preset.eval_every", preset["eval_every"], 0, 10_000_000)
     boolean("preset.keep_best", preset["keep_best"])
-    int_in_range("preset.runner.num_steps_per_env", preset["runner"]["num_steps_per_env"], 1, 10_000)
-    int_at_least("preset.runner.save_interval", preset["runner"]["save_interval"], 1)
+    if "seed" in preset:
+        int_in_range("preset.seed", preset["seed"], 0, MAX_SEED)
+    if "runner" in preset:
+        check_runner(preset["runner"], preset["num_envs"])
+
+
+def _check_model(where: str, model: dict, actor: bool) -> None:
+    one_of(f"{where}.class_name", model["class_name"], ("MLPModel",))
+    dims = model["hidden_dims"]
+    if not isinstance(dims, list) or not dims or any(isinstance(h, bool) or not isinstance(h, int)
+                                                     or not 1 <= h <= 8192 for h in dims):
+        raise ConfigError(f"{where}.hidden_dims: got {dims!r}, allowed: a non-empty list of integers in [1, 8192]")
+    one_of(f"{where}.activation", model["activation"], ACTIVATIONS)
+    boolean(f"{where}.obs_normalization", model["obs_normalization"])
+    if actor:
+        dist = model["distribution_cfg"]
+        one_of(f"{where}.distribution_cfg.class_name", dist["class_name"], ("GaussianDistribution",))
+        positive(f"{where}.distribution_cfg.init_std", dist["init_std"])
+        at_most(f"{where}.distribution_cfg.init_std", dist["init_std"], 10.0)
+        one_of(f"{where}.distribution_cfg.std_type", dist["std_type"], ("scalar", "log"))
+
+
+def check_runner(runner: dict, num_envs: int, where: str = "preset.runner") -> None:
+    """Every number of an OnPolicyRunner dict finite and in the range a run can use, checked before anything is
+    built (rsl-rl itself fails minutes later, deep inside torch, on a NaN learning rate or a negative entropy)."""
+    int_in_range(f"{where}.num_steps_per_env", runner["num_steps_per_env"], 1, 10_000)
+    int_at_least(f"{where}.save_interval", runner["save_interval"], 1)
+    if "zero_init_actor_output" in runner:
+        boolean(f"{where}.zero_init_actor_output", runner["zero_init_actor_output"])
+    groups = runner["obs_groups"]
+    if groups != {"actor": ["policy"], "critic": ["policy"]}:
+        raise ConfigError(f"{where}.obs_groups: got {groups!r}, allowed: {{'actor': ['policy'], 'critic': "
+                          "['policy']}} (the envs have one observation group)")
+    _check_model(f"{where}.actor", runner["actor"], actor=True)
+    _check_model(f"{where}.critic", runner["critic"], actor=False)
+    a, at = runner["algorithm"], f"{where}.algorithm"
+    one_of(f"{at}.class_name", a["class_name"], ("PPO",))
+    one_of(f"{at}.schedule", a["schedule"], ("fixed", "adaptive"))
+    for key, high in (("learning_rate", 1.0), ("desired_kl", 10.0), ("clip_param", 10.0), ("max_grad_norm", 1.0e6)):
+        positive(f"{at}.{key}", a[key])
+        at_most(f"{at}.{key}", a[key], high)
+    for key, high in (("entropy_coef", 1.0), ("value_loss_coef", 1.0e3)):
+        non_negative(f"{at}.{key}", a[key])
+        at_most(f"{at}.{key}", a[key], high)
+    for key in ("gamma", "lam"):
+        in_range(f"{at}.{key}", a[key], 0.0, 1.0)
+    int_in_range(f"{at}.num_learning_epochs", a["num_learning_epochs"], 1, 1000)
+    int_in_range(f"{at}.num_mini_batches", a["num_mini_batches"], 1, num_envs * runner["num_steps_per_env"])

@@ -17,6 +17,9 @@ from modsnake_warp.validate import ConfigError
 
 #: What a layer-2 directory copies of its local policy's directory (enough to load and judge it).
 LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
+#: Preset keys a resume may change: how many more iterations, how often it saves and validates (none of them
+#: changes what the policy learns; the validation history records when each evaluation ran).
+RESUME_FREE = ("iterations", "runner.save_interval", "eval_every")
 
 
 class RunDir:
@@ -34,6 +37,43 @@ class RunDir:
         if not os.path.isfile(self.checkpoint):
             raise ConfigError(f"--resume: no checkpoint at {self.checkpoint}, allowed: a directory of an earlier "
                               "'modsnake train'")
+
+    def check_resume(self, stage: str, preset: dict, local_dir: str | None) -> None:
+        """ConfigError naming --resume unless the run here can be continued as it was trained: a checkpoint, the
+        same stage, the same resolved preset apart from :data:`RESUME_FREE`, and for layer 2 the
+        same frozen local policy. A resume that changed the seed, the worlds or a --set value would write its
+        config.json and metrics.json as if the whole run had used the new values."""
+        self.check_resumable()
+        path = os.path.join(self.path, "config.json")
+        saved = read_object(path, "config.json") if os.path.isfile(path) else {}
+        if saved.get("stage") != stage:
+            raise ConfigError(f"--resume: {self.path} holds a {saved.get('stage')!r} run, allowed: 'train "
+                              f"{saved.get('stage')}' to continue it (or a new --out for a {stage!r} run)")
+        if "reuse" in preset and "reuse" in saved.get("preset", {}):
+            self.check_same_reuse(preset["reuse"])
+        before = _flat(saved.get("preset", {}))
+        after = _flat(preset)
+        for key in sorted(set(before) | set(after)):
+            if key in RESUME_FREE or key.startswith("reuse."):
+                continue
+            if before.get(key, "(absent)") != after.get(key, "(absent)"):
+                raise ConfigError(f"--resume: {self.path} was trained with {key}={before.get(key, '(absent)')!r}, "
+                                  f"this command gives {after.get(key, '(absent)')!r}; allowed: the run's own "
+                                  "settings (repeat its --seed / --num-envs / --set flags; a resume may change only "
+                                  f"{', '.join(RESUME_FREE)})")
+        if local_dir is not None:
+            mine = os.path.join(self.path, "local", "policy.pt")
+            theirs = os.path.join(local_dir, "policy.pt")
+            if os.path.isfile(mine) and os.path.isfile(theirs) and not _same_bytes(mine, theirs):
+                raise ConfigError(f"--resume: --local {local_dir} is not the fold policy {self.path} was trained "
+                                  f"over, allowed: {os.path.join(self.path, 'local')}")
+
+    def saved_sessions(self, resume: bool) -> list:
+        """The sessions config.json recorded before this one (only when resuming; a fresh run has none)."""
+        path = os.path.join(self.path, "config.json")
+        if not resume or not os.path.isfile(path):
+            return []
+        return list(read_object(path, "config.json").get("sessions", []))
 
     def check_same_reuse(self, reuse: dict) -> None:
         """ConfigError naming --resume if the run here trained layer 2 with other theta settings than ``reuse``
@@ -104,6 +144,22 @@ class RunDir:
     def write_metrics(self, metrics: dict) -> None:
         """``metrics.json``: final held-out success and the run's accounting."""
         write_json(os.path.join(self.path, "metrics.json"), metrics)
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _same_bytes(a: str, b: str) -> bool:
+    with open(a, "rb") as fa, open(b, "rb") as fb:
+        return fa.read() == fb.read()
 
 
 def checkpoint_iteration(path: str) -> int | None:

@@ -15,13 +15,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..envs.stages import STAGES
-from ..runtime import setup_runtime
+from ..runtime import seed_int, setup_runtime
 from ..spec import SnakeSpec
-from ..validate import ConfigError
+from ..validate import MAX_SEED, ConfigError
 
 #: Defaults of ``modsnake export-usd`` (also used by ``modsnake pipeline``).
 DEFAULT_ENVS = 4
 DEFAULT_SECONDS = 4.0
+#: Upper bounds of a rollout, so a typo fails at once instead of running for hours: the rollout length [s], the
+#: envs side by side, and the link poses recorded (envs x links x control steps; measured 2026-12-17 on this
+#: 2-core CPU: 192k poses took 8 s and 31 MB of USDA, so the bound is about 80 s and 320 MB).
+MAX_SECONDS = 3600.0
+MAX_ENVS = 4096
+MAX_POSES = 2_000_000
 
 
 def stage_env(spec, pol, num_envs: int, device: str, seed: int, *, stage: str):
@@ -64,6 +70,8 @@ def rollout_steps(seconds, control_hz: float) -> int:
     if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds <= 0:
         raise ConfigError(f"--seconds: got {seconds!r}, allowed: a number > 0 (at least one control step, "
                           f"{1.0 / control_hz:g} s)")
+    if seconds > MAX_SECONDS:
+        raise ConfigError(f"--seconds: got {seconds!r}, allowed: at most {MAX_SECONDS:g} s")
     steps = round(seconds * control_hz)
     if steps < 1:
         raise ConfigError(f"--seconds: got {seconds!r}, allowed: >= {1.0 / control_hz:g} s (one control step "
@@ -78,6 +86,17 @@ def _check_int(flag: str, value, low: int = 1) -> None:
 
 def _check_envs(envs) -> None:
     _check_int("--envs", envs)
+    if envs > MAX_ENVS:
+        raise ConfigError(f"--envs: got {envs}, allowed: 1..{MAX_ENVS}")
+
+
+def check_poses(envs: int, links: int, steps: int, control_hz: float) -> None:
+    """ConfigError naming --seconds / --envs if a rollout would record more than :data:`MAX_POSES` link poses."""
+    poses = envs * links * (steps + 1)
+    if poses > MAX_POSES:
+        most = MAX_POSES / (envs * links * control_hz)
+        raise ConfigError(f"--seconds / --envs: {envs} envs x {links} links x {steps + 1} control steps = {poses} "
+                          f"link poses, allowed: at most {MAX_POSES} (fewer envs, or about {most:.0f} s or less)")
 
 
 def _size_changes(folds, joints) -> dict:
@@ -166,8 +185,8 @@ def build_rollout_env(policy_dir: str | None, envs: int, device: str = "cpu", se
 
     _check_envs(envs)
     seed = HELD_OUT_SEED if seed is None else seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"--seed: got {seed!r}, allowed: an integer >= 0")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"--seed: got {seed!r}, allowed: an integer in [0, {MAX_SEED}]")
     changes = _size_changes(folds, joints)
     pol = None
     if policy_dir is not None:
@@ -208,6 +227,7 @@ def run_rollout(policy_dir: str | None, envs: int, seconds: float, device: str =
     rollout_steps(seconds, SnakeSpec(**_size_changes(folds, joints)).control_hz)  # bad --seconds: before building
     env, act, stage, seed = build_rollout_env(policy_dir, envs, device, seed, stage=stage, folds=folds, joints=joints)
     steps = rollout_steps(seconds, env.spec.control_hz)
+    check_poses(envs, env.spec.dof, steps, env.spec.control_hz)
     poses, goals = record_rollout(env, act, steps)
     return Recording(link_poses=poses, goals=goals, spec=env.spec, control_hz=env.spec.control_hz, stage=stage,
                      seed=seed)
@@ -277,10 +297,10 @@ def add_usd_commands(subparsers) -> None:
                     help=f"rollout length [s] (default {DEFAULT_SECONDS:g}); one time code per control step")
     ex.add_argument("--out", required=True, help="output file: .usda (text), .usdc or .usd (binary)")
     ex.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
-    ex.add_argument("--seed", type=int, default=None, help="goal stream seed (default: the held-out seed of eval)")
+    ex.add_argument("--seed", type=seed_int("--seed"), default=None, help="goal stream seed (default: the held-out seed of eval)")
     ex.add_argument("--stage", default=None, help=f"env to roll out, one of {sorted(ROLLOUT_ENVS)} "
                     "(default: the policy's stage; for --random local, or flat with --folds > 1)")
-    ex.add_argument("--folds", type=int, default=None, help="folds n (default: the policy's, 2 for --random)")
+    ex.add_argument("--folds", type=int, default=None, help="folds n (default: the policy's; for --random 1, one grounded fold; more roll out --stage flat)")
     ex.add_argument("--joints", type=int, default=None, help="joints per fold k (default: the policy's, 6 for --random)")
     ex.add_argument("--spacing", type=float, default=None, help="distance between envs along x [m] (default: 2 reaches + 0.3)")
     ex.set_defaults(func=cmd_export_usd)
