@@ -6,8 +6,9 @@
 - ``full_speed``: targets jumping between the two extremes every 0.1 s with the slew limit lifted
   (``max_target_rate`` 1000 rad/s): the largest excursion past a limit [rad], chain and Newton's MuJoCo solver.
 - ``energy``: drives off, no damping, gravity on, limits far away (a passive 12-link pendulum from 0.3 rad
-  on every joint) for 10 s: total energy drift relative to the swing's energy scale (weight x length), for
-  the chain solver and, beside it, Newton's MuJoCo solver at the same steps.
+  on every joint) for 10 s: total energy drift relative to the swing's energy scale (weight x length), final,
+  largest and secular (last fifth's mean against the first's), for the chain solver and, beside it, Newton's
+  MuJoCo solver at the same steps (benchmarks/integrators.py runs it for each integrator).
 
     python benchmarks/chain_checks.py [--episodes 10000] [--worlds 1000] [--substeps 2] [--out FILE]
 """
@@ -63,15 +64,18 @@ def full_speed_check(spec, worlds: int, steps: int = 500) -> dict:
             "finite": finite, "max_past_limit_rad": over, "max_target_rate": spec.max_target_rate}
 
 
-def energy_check(spec, seconds: float = 10.0) -> dict:
+def energy_check(spec, seconds: float = 10.0, amplitude: float = 0.3, hanging: bool = False) -> dict:
     """Energy from the body frames the solver writes: kinetic 1/2 (m v.v + w.I w) + armature, potential m g z.
-    Any solver (``spec.solver``), so the chain solver's drift can be set beside MuJoCo's at the same step."""
+    Any solver (``spec.solver``), so the chain solver's drift can be set beside MuJoCo's at the same step. The arm
+    stands up from its mount (a falling, whipping inverted chain) unless ``hanging`` (mounted upside down: a
+    pendulum, which at a small ``amplitude`` is a near-linear oscillator)."""
     from modsnake_warp.sim import Sim
 
     spec = spec.replace(gain_profile="uniform", target_ke=1e-9, target_kd=0.0, limit_lower=-10.0, limit_upper=10.0,
-                        target_margin=0.0, gravity_compensation=False, base_pose=(0, 0, 0, 0, 0, 0, 1))
+                        target_margin=0.0, gravity_compensation=False,
+                        base_pose=(0, 0, 0, 1, 0, 0, 0) if hanging else (0, 0, 0, 0, 0, 0, 1))
     sim = Sim(spec, 1, "cpu")
-    sim.reset([0], torch.full((1, spec.dof), 0.3))
+    sim.reset([0], torch.full((1, spec.dof), amplitude))
     model = sim.model
     m = model.body_mass.numpy().astype(np.float64)
     inertia = model.body_inertia.numpy().astype(np.float64)
@@ -93,18 +97,24 @@ def energy_check(spec, seconds: float = 10.0) -> dict:
         return e
 
     e0 = energy()
-    worst, finite = 0.0, True
+    series, finite = [e0], True
     for _ in range(int(round(seconds * spec.control_hz))):
         sim.step()
         e = energy()
         finite = finite and math.isfinite(e)
         if not finite:
             break
-        worst = max(worst, abs(e - e0))
+        series.append(e)
     scale = float(m.sum()) * 9.81 * spec.dof * spec.link_length
-    return {"check": "energy", "solver": sim.solver_name, "seconds": seconds, "substeps": sim.substeps,
-            "dt_ms": 1e3 * sim.sim_dt, "finite": finite, "final_drift_rel": (e - e0) / scale if finite else None,
-            "max_drift_rel": worst / scale if finite else None, "scale_J": scale}
+    es = np.array(series)
+    fifth = max(len(es) // 5, 1)
+    return {"check": "energy", "solver": sim.solver_name, "integrator": spec.integrator, "n": spec.n,
+            "amplitude_rad": amplitude, "hanging": hanging, "seconds": seconds, "substeps": sim.substeps, "dt_ms": 1e3 * sim.sim_dt, "finite": finite,
+            "final_drift_rel": (es[-1] - e0) / scale if finite else None,
+            "max_drift_rel": float(np.abs(es - e0).max()) / scale if finite else None,
+            # the secular part: last fifth's mean minus the first fifth's (an oscillation alone gives ~0)
+            "trend_rel": float(es[-fifth:].mean() - es[:fifth].mean()) / scale if finite else None,
+            "scale_J": scale}
 
 
 def main():

@@ -102,21 +102,18 @@ def chain_accelerations(
     joint_target_qd: wp.array[float],
     joint_f: wp.array[float],
     dt: float,
-    scheme: wp.vec4,
+    scheme: wp.vec3,
     s_S: wp.array[wp.spatial_vector],
     s_c: wp.array[wp.spatial_vector],
     s_p: wp.array[wp.spatial_vector],
     s_Ic: wp.array[wp.mat33],
     s_mc: wp.array[wp.vec4],
     s_U: wp.array[wp.spatial_vector],
-    s_Du: wp.array[wp.vec3],
+    s_Du: wp.array[wp.vec2],
     qdd: wp.array[float],
-    qdd_drive: wp.array[float],
 ):
     """Joint accelerations qdd [count] of the chain joints first..first+count-1 (joint index = dof = coord index)
-    with the drives implicit over dt (dt = 0: the plain forward dynamics); where the scheme's two position
-    coefficients differ, also qdd_drive [count], the part of qdd due to the drive, passive and limit torques
-    alone (the same implicit mass matrix, no gravity, Coriolis or joint_f). s_* are per-link scratch slots."""
+    with the drives implicit over dt (dt = 0: the plain forward dynamics). s_* are per-link scratch slots."""
     o = wp.transform_get_translation(joint_X_p[first])
     T = wp.transform_identity()
     v = wp.spatial_vector()
@@ -146,13 +143,8 @@ def chain_accelerations(
         s_Ic[slot] = Ic  # the 6x6 inertia is rebuilt inward: 13 floats through memory instead of 36
         s_mc[slot] = wp.vec4(m, c[0], c[1], c[2])
     # Inward: articulated inertias IA and bias forces pA; D_i carries armature and the implicit drive terms.
-    # With split (the scheme moves positions by the drive's and the rest's accelerations with different
-    # weights) a second right-hand side rides along: pA_d, u_d, the drive torques alone (the ABA is linear in
-    # its torques and bias forces, so qdd = qdd_drive + the rest exactly).
-    split = scheme[2] != scheme[3]
     IA = wp.spatial_matrix()
     pA = wp.spatial_vector()
-    pA_d = wp.spatial_vector()
     for r in range(count):
         i = count - 1 - r
         j = first + i
@@ -167,15 +159,14 @@ def chain_accelerations(
         kd = joint_target_kd[j]
         ks = joint_stiffness[j]
         kv = joint_damping[j]
-        # Drive and passive spring at q + a1 dt qd + a2 dt^2 qdd, velocity qd + a1 dt qdd (scheme = a1, a2, c2,
-        # c3 with q' = q + dt qd + c2 dt^2 qdd_drive + c3 dt^2 (qdd - qdd_drive)). The limit spring acts at the
-        # end of the step, q' as the drive part moves it.
+        # Drive and passive spring at q + a1 dt qd + a2 dt^2 qdd, velocity qd + a1 dt qdd (scheme = a1, a2, c2
+        # with q' = q + dt qd + c2 dt^2 qdd). The limit spring acts at the end of the step, q'.
         a1 = scheme[0]
         a2 = scheme[1]
         c2 = scheme[2]
         q_eval = q + a1 * dt * qd
-        tau_d = ke * (joint_target_q[j] - q_eval) + kd * (joint_target_qd[j] - qd)
-        tau_d += ks * (joint_rest_q[j] - q_eval) - kv * qd
+        tau = joint_f[j] + ke * (joint_target_q[j] - q_eval) + kd * (joint_target_qd[j] - qd)
+        tau += ks * (joint_rest_q[j] - q_eval) - kv * qd
         extra = joint_armature[j] + a2 * dt * dt * (ke + ks) + a1 * dt * (kd + kv)
         lo = joint_limit_lower[j]
         hi = joint_limit_upper[j]
@@ -183,40 +174,28 @@ def chain_accelerations(
             lim = wp.where(q < lo, lo, hi)
             lke = joint_limit_ke[j]
             lkd = joint_limit_kd[j]
-            tau_d += lke * (lim - q - dt * qd) - lkd * qd
+            tau += lke * (lim - q - dt * qd) - lkd * qd
             extra += c2 * dt * dt * lke + dt * lkd
         U = IA * S
         D = wp.dot(S, U) + extra
-        u = joint_f[j] + tau_d - wp.dot(S, pA)
-        u_d = float(0.0)
-        if split:
-            u_d = tau_d - wp.dot(S, pA_d)
+        u = tau - wp.dot(S, pA)
         s_U[slot] = U
-        s_Du[slot] = wp.vec3(D, u, u_d)
+        s_Du[slot] = wp.vec2(D, u)
         if i > 0:
             inv_D = 1.0 / D
             Ia = IA - wp.outer(U, U * inv_D)  # one division, not 36
             pA = pA + Ia * s_c[slot] + U * (u * inv_D)
-            if split:
-                pA_d = pA_d + U * (u_d * inv_D)  # no velocity-product term: that belongs to the rest
             IA = Ia
-    # Outward: accelerations. Gravity enters as an upward acceleration of the fixed base (of the whole system,
-    # not of the drive part's).
+    # Outward: accelerations. Gravity enters as an upward acceleration of the fixed base.
     acc = wp.spatial_vector(wp.vec3(0.0), -gravity)
-    acc_d = wp.spatial_vector()
     for i in range(count):
         j = first + i
         slot = slot0 + i * slot_stride
         acc1 = acc + s_c[slot]
         Du = s_Du[slot]
-        U = s_U[slot]
-        x = (Du[1] - wp.dot(U, acc1)) / Du[0]
+        x = (Du[1] - wp.dot(s_U[slot], acc1)) / Du[0]
         qdd[j] = x
         acc = acc1 + s_S[slot] * x
-        if split:
-            x_d = (Du[2] - wp.dot(U, acc_d)) / Du[0]
-            qdd_drive[j] = x_d
-            acc_d = acc_d + s_S[slot] * x_d
 
 
 @wp.func
@@ -266,7 +245,7 @@ def step_chains(
     chain_start: wp.array[int],
     substeps: int,
     dt: float,
-    scheme: wp.vec4,
+    scheme: wp.vec3,
     slot_chain: int,
     slot_link: int,
     joint_X_p: wp.array[wp.transform],
@@ -299,9 +278,8 @@ def step_chains(
     s_Ic: wp.array[wp.mat33],
     s_mc: wp.array[wp.vec4],
     s_U: wp.array[wp.spatial_vector],
-    s_Du: wp.array[wp.vec3],
+    s_Du: wp.array[wp.vec2],
     qdd: wp.array[float],
-    qdd_drive: wp.array[float],
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
     body_q: wp.array[wp.transform],
@@ -309,8 +287,7 @@ def step_chains(
 ):
     """chain_start [C+1] joint ranges; joint_q/qd_in [J] -> joint_q/qd [J] after substeps * dt (may alias the
     inputs), body_q/body_qd [B] world frames / COM twists; scratch slot = chain * slot_chain + link * slot_link.
-    substeps = 0: only qdd [J] (and qdd_drive [J] for a split scheme) at the input state (the accelerations a step
-    of dt would use), nothing else written."""
+    substeps = 0: only qdd [J] at the input state (the accelerations a step of dt would use), nothing else written."""
     chain = wp.tid()
     first = chain_start[chain]
     count = chain_start[chain + 1] - first
@@ -325,23 +302,19 @@ def step_chains(
             joint_armature, joint_target_ke, joint_target_kd, joint_damping, joint_stiffness, joint_rest_q,
             joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd, g,
             joint_q, joint_qd, joint_target_q, joint_target_qd, joint_f, dt, scheme,
-            s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd, qdd_drive,
+            s_S, s_c, s_p, s_Ic, s_mc, s_U, s_Du, qdd,
         )  # fmt: skip
         if substeps == 0:  # accelerations only
             return
-        # The position update: q' = q + dt qd + c2 dt^2 qdd_drive + c3 dt^2 (qdd - qdd_drive) (c = 1: symplectic
-        # Euler, q' = q + dt qd'; c = 1/2: trapezoid, q' = q + dt (qd + qd') / 2).
+        # The position update the implicit terms assumed: q' = q + dt qd + c2 dt^2 qdd (c2 = 1: symplectic
+        # Euler, q' = q + dt qd'; c2 = 1/2: trapezoid, q' = q + dt (qd + qd') / 2).
         c2 = scheme[2]
-        c3 = scheme[3]
         for i in range(count):
             j = first + i
             x = qdd[j]
             qd0 = joint_qd[j]
             joint_qd[j] = qd0 + dt * x
-            dq = dt * qd0 + c2 * dt * dt * x
-            if c2 != c3:
-                dq += (c3 - c2) * dt * dt * (x - qdd_drive[j])
-            joint_q[j] = joint_q[j] + dq
+            joint_q[j] = joint_q[j] + dt * qd0 + c2 * dt * dt * x
     write_chain_bodies(first, count, joint_X_p, joint_X_c, joint_axis, joint_child, body_com, joint_q, joint_qd,
                        body_q, body_qd)  # fmt: skip
 
@@ -366,7 +339,7 @@ class ChainScratch:
         self.Ic = wp.zeros(size, dtype=wp.mat33, device=device)
         self.mc = wp.zeros(size, dtype=wp.vec4, device=device)
         self.U = wp.zeros(size, dtype=wp.spatial_vector, device=device)
-        self.Du = wp.zeros(size, dtype=wp.vec3, device=device)
+        self.Du = wp.zeros(size, dtype=wp.vec2, device=device)
         if wp.get_device(device).is_cuda:
             self.slot_chain, self.slot_link = 1, num_chains
         else:
@@ -384,14 +357,13 @@ def launch_step_chains(
     scratch: ChainScratch,
     substeps: int,
     dt: float,
-    scheme: tuple[float, float, float, float],
+    scheme: tuple[float, float, float],
     joint_q_in: wp.array,
     joint_qd_in: wp.array,
     joint_target_q: wp.array,
     joint_target_qd: wp.array,
     joint_f: wp.array,
     qdd: wp.array,
-    qdd_drive: wp.array,
     joint_q: wp.array,
     joint_qd: wp.array,
     body_q: wp.array,
@@ -400,15 +372,14 @@ def launch_step_chains(
     """Advance every chain of ``model`` (a Newton Model) by ``substeps`` steps of ``dt`` [s] (0: only ``qdd`` at
     the input state, the accelerations a step of ``dt`` would use; nothing else written): reads the state
     (``joint_q_in``, ``joint_qd_in``) and control, writes ``joint_q``, ``joint_qd`` (may be the inputs),
-    ``body_q`` and ``body_qd``; ``qdd`` [J] is left holding the last substep's accelerations (``qdd_drive`` [J]
-    their drive part, written only for a scheme whose two position coefficients differ)."""
+    ``body_q`` and ``body_qd``; ``qdd`` [J] is left holding the last substep's accelerations."""
     wp.launch(
         step_chains,
         dim=chain_start.shape[0] - 1,
-        inputs=[chain_start, int(substeps), float(dt), wp.vec4(*scheme), scratch.slot_chain, scratch.slot_link]
+        inputs=[chain_start, int(substeps), float(dt), wp.vec3(*scheme), scratch.slot_chain, scratch.slot_link]
         + [getattr(model, name) for name in _MODEL_INPUTS]
         + [joint_q_in, joint_qd_in, joint_target_q, joint_target_qd, joint_f],
-        outputs=scratch.arrays() + [qdd, qdd_drive, joint_q, joint_qd, body_q, body_qd],
+        outputs=scratch.arrays() + [qdd, joint_q, joint_qd, body_q, body_qd],
         device=chain_start.device,
     )
 

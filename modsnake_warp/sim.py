@@ -129,7 +129,7 @@ class Sim:
     def _make_solver(self):
         if self.solver_name == "chain":
             # All substeps inside one launch: step() below calls it once per control step.
-            return SolverChain(self.model, substeps=self.substeps)
+            return SolverChain(self.model, substeps=self.substeps, integrator=self.spec.integrator)
         if self.solver_name == "featherstone":
             # Tile GEMM and one mass-matrix update per control step: ~30x faster than the dense default.
             return newton.solvers.SolverFeatherstone(

@@ -16,6 +16,8 @@ from . import validate as v
 from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
+#: The chain solver's integrators (modsnake_warp.physics.chain.SCHEMES).
+CHAIN_INTEGRATORS = ("midpoint", "euler")
 GAIN_PROFILES = ("uniform", "inertia_armature", "servo")
 #: Old names of gain profiles, read as today's (policy directories saved before the rename load unchanged).
 GAIN_PROFILE_ALIASES = {"inertia": "inertia_armature"}
@@ -92,6 +94,11 @@ class SnakeSpec:
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
     solver: str = "auto"  # "chain" (ours) | "featherstone" | "mujoco" (Newton's) | "auto" (= chain)
     substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain (8 servo) [-]
+    integrator: str = "midpoint"  # the chain solver's: "midpoint" (trapezoid on the drive and the rest) or "euler"
+    #                               (backward Euler on the drive, symplectic Euler on the rest). At 8 substeps
+    #                               against MuJoCo at 0.5 ms, 4 s of random targets, RMS joint error 0.77 / 1.7 / 38
+    #                               mrad on 2 / 4 / 8 folds for midpoint, 5.2 / 5.4 / 6.8 for euler, 7.2 / 7.5 / 9.9
+    #                               for MuJoCo at its default 4 (docs/physics.md); other solvers ignore it
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 
@@ -150,6 +157,8 @@ class SnakeSpec:
             v.boolean(f"SnakeSpec.{name}", getattr(self, name))
         if self.solver not in SOLVERS:
             raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
+        if self.integrator not in CHAIN_INTEGRATORS:
+            raise SpecError(f"SnakeSpec.integrator: got {self.integrator!r}, allowed: {CHAIN_INTEGRATORS}")
         if self.substeps is not None:
             v.int_in_range("SnakeSpec.substeps", self.substeps, 1, MAX_SUBSTEPS)
             if self.graph_capture and self.substeps % 2 and self.solver != "chain":  # chain steps in place
@@ -337,9 +346,11 @@ class SnakeSpec:
 
     @classmethod
     def from_saved(cls, d: dict) -> "SnakeSpec":
-        """The snake a saved run trained on (its spec.json, written in full): every field must be there."""
+        """The snake a saved run trained on (its spec.json, written in full): every field must be there, except
+        ``integrator``: runs saved before it existed simulated "midpoint"."""
+        legacy = {"integrator": "midpoint"}
         try:
-            v.require_fields(cls, d, "SnakeSpec")
+            v.require_fields(cls, d, "SnakeSpec", legacy)
         except ConfigError as e:
             raise SpecError(str(e)) from None
-        return cls.from_dict(d)
+        return cls.from_dict({**legacy, **d} if isinstance(d, dict) else d)

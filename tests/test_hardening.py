@@ -257,3 +257,23 @@ def _diff(a, b, path=""):
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         return [d for i, (x, y) in enumerate(zip(a, b)) for d in _diff(x, y, f"{path}[{i}]")]
     return [] if a == b else [f"{path}: {a!r} != {b!r}"]
+
+
+def test_the_integrator_is_a_spec_field_that_reaches_the_chain_solver():
+    from modsnake_warp import SpecError
+    from modsnake_warp.sim import Sim
+
+    with pytest.raises(SpecError, match=r"SnakeSpec.integrator: got 'rk4', allowed: \('midpoint', 'euler'\)"):
+        SnakeSpec(integrator="rk4")
+    for name in ("midpoint", "euler"):
+        assert getattr(Sim(SnakeSpec(n=1, integrator=name), 1, "cpu").solver, "integrator") == name
+    # a spec.json from before the field existed simulated midpoint
+    old = SnakeSpec(integrator="euler").to_dict()
+    old.pop("integrator")
+    assert SnakeSpec.from_saved(old).integrator == "midpoint"
+    two = [Sim(SnakeSpec(n=2, integrator=name), 2, "cpu") for name in ("midpoint", "euler")]
+    for sim in two:
+        sim.command.fill_(0.5)
+        for _ in range(5):
+            sim.step()
+    assert not torch.allclose(two[0].joint_q, two[1].joint_q)  # the two schemes step differently

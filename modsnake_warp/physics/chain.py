@@ -7,21 +7,17 @@ import numpy as np
 import warp as wp
 
 from ..kernels.chain import ChainScratch, launch_step_chains
+from ..spec import CHAIN_INTEGRATORS
 
 # Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
-# Integrator name -> (a1, a2, c2, c3): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd,
-# and the step moves q' = q + dt qd + c2 dt^2 qdd_drive + c3 dt^2 qdd_rest, qdd_drive the part of qdd the drive,
-# passive and limit torques cause, qdd_rest that of gravity, Coriolis and joint_f (see kernels/chain.py).
+# Integrator name -> (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
+# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py).
 SCHEMES = {
-    # trapezoid on the drive and on the rest: second order on the drive; on a passive chain it gains energy (an
-    # oscillator's step matrix has determinant 1 + dt^2 w^2 / 2 when the restoring force is explicit)
-    "midpoint": (0.5, 0.25, 0.5, 0.5),
-    "euler": (1.0, 1.0, 1.0, 1.0),  # backward Euler on the drive, symplectic Euler on the rest
-    # trapezoid on the drive, symplectic Euler (q' = q + dt qd') on gravity, Coriolis and joint_f: second order on
-    # the drive, no energy gain from the explicit rest (determinant 1); one more right-hand side in the ABA
-    "symplectic": (0.5, 0.25, 0.5, 1.0),
+    "midpoint": (0.5, 0.25, 0.5),  # trapezoid on the drive and the positions: second order on the drive
+    "euler": (1.0, 1.0, 1.0),  # backward Euler on the drive, symplectic Euler on the rest
 }
 INTEGRATORS = tuple(SCHEMES)
+assert INTEGRATORS == CHAIN_INTEGRATORS, "SnakeSpec.integrator's choices must be the schemes here"
 _UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
 
 
@@ -45,9 +41,8 @@ class SolverChain:
         model: the Newton model.
         substeps: integration steps per :meth:`step` call [-]; 2 at 50 Hz control (10 ms) is within 8 mrad of
             Newton's MuJoCo solver at 0.5 ms on the 2x6 snake (measured; MuJoCo at its default 5 ms: 22 mrad).
-        integrator: ``"midpoint"`` (trapezoidal on the drive and the rest, second order on the drive),
-            ``"symplectic"`` (trapezoidal on the drive, symplectic Euler on gravity and Coriolis: no energy gain)
-            or ``"euler"`` (backward Euler on the drive, first order); see :data:`SCHEMES`.
+        integrator: ``"midpoint"`` (trapezoidal on the drive, second order) or ``"euler"`` (backward Euler on
+            the drive, first order).
     """
 
     def __init__(self, model: newton.Model, substeps: int = 2, integrator: str = "midpoint"):
@@ -65,7 +60,6 @@ class SolverChain:
         self.chain_start = wp.array(starts, dtype=int, device=self.device)
         self.scratch = ChainScratch(self.num_chains, self.max_links, self.device)
         self.qdd = wp.zeros(model.joint_dof_count, dtype=float, device=self.device)
-        self.qdd_drive = wp.zeros(model.joint_dof_count, dtype=float, device=self.device)
         self._default_control = None
 
     # ------------------------------------------------------------------ model checks
@@ -141,7 +135,6 @@ class SolverChain:
             joint_target_qd=control.joint_target_qd,
             joint_f=control.joint_f,
             qdd=self.qdd,
-            qdd_drive=self.qdd_drive,
             joint_q=state_out.joint_q,
             joint_qd=state_out.joint_qd,
             body_q=state_out.body_q,
