@@ -180,8 +180,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show the libraries' routine notices (Warp's missing-CUDA-driver line, rsl-rl's git diff)")
     sub = p.add_subparsers(dest="command", required=True)
 
-    pipe = sub.add_parser("pipeline", help="train layer 1 (and later layer 2), evaluate, report the success rate")
-    pipe.add_argument("--quick", action="store_true", help="a small version for smoke tests (seconds, not minutes)")
+    pipe = sub.add_parser("pipeline", help="train layer 1 (and later layer 2), evaluate, report the success rate",
+                          description="The main job: train layer 1 (one fold policy), then layer 2 (theta over the "
+                                      "frozen fold on --folds folds), report the stack's success on 1000 held-out "
+                                      "goals and write a USD rollout.")
+    pipe.add_argument("--quick", action="store_true",
+                      help="a smoke test of seconds (64 worlds, 4 iterations per layer): its near-0%% success is "
+                           "expected, it checks that everything runs")
     pipe.add_argument("--out", default="runs/pipeline", help="output directory (default runs/pipeline)")
     pipe.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     pipe.add_argument("--seed", type=seed_int("--seed"), default=None, help="training seed (default: the preset's)")
@@ -214,7 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
         st.add_argument("--set", action="append", metavar="KEY=VALUE", help=f"override a preset key, e.g. {example}")
         st.set_defaults(func=cmd_train)
 
-    ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals")
+    ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals",
+                        description="Evaluate a trained policy directory on held-out goals (one episode each, "
+                                    "deterministic actions): success rate and final distances.")
     ev.add_argument("--policy", required=True, help="a directory written by 'modsnake train'")
     ev.add_argument("--episodes", type=positive_int("--episodes"), default=1000, help="held-out goals (default 1000)")
     ev.add_argument("--seed", type=seed_int("--seed"), default=None, help="goal stream seed (default: the held-out seed)")
@@ -227,7 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=cmd_eval)
 
     cp = sub.add_parser("compare", help="reuse vs flat PPO vs A3C under one env-step budget, over seeds: "
-                                        "CSV, steps-to-90%% table and two figures")
+                                        "CSV, steps-to-90%% table and two figures",
+                        description="Reuse vs flat PPO vs A3C (and the IK controller) under one env-step budget, over "
+                                    "seeds: held-out success curves (CSV), a steps-to-90%% table and two figures.")
     cp.add_argument("--out", default="runs/compare", help="output directory (default runs/compare)")
     cp.add_argument("--budget", type=step_count("--budget"), default=None,
                     help="env control steps per method and seed, layer 1 included for reuse (default 1e7)")

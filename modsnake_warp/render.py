@@ -242,7 +242,9 @@ def cmd_render(args) -> int:
 def add_render_command(subparsers) -> None:
     """Register ``render`` on the ``modsnake`` parser's subparsers."""
     r = subparsers.add_parser("render", help="roll a policy (or random actions) out and draw it as a GIF or MP4 "
-                                             "(headless, CPU)")
+                                             "(headless, CPU)",
+                              description="Roll a policy (or random actions) out and draw it as a GIF or MP4: "
+                                          "headless, CPU drawing, one panel per env.")
     src = r.add_mutually_exclusive_group(required=True)
     src.add_argument("--policy", help="a directory written by 'modsnake train'")
     src.add_argument("--random", action="store_true", help="random actions instead of a policy")

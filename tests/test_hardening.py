@@ -277,3 +277,25 @@ def test_the_integrator_is_a_spec_field_that_reaches_the_chain_solver():
         for _ in range(5):
             sim.step()
     assert not torch.allclose(two[0].joint_q, two[1].joint_q)  # the two schemes step differently
+
+
+def test_every_sub_command_says_what_it_does():
+    import argparse
+
+    from modsnake_warp.cli import build_parser
+
+    def parsers(p, name="modsnake"):
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub_name, sub in action.choices.items():
+                    yield f"{name} {sub_name}", sub
+                    yield from parsers(sub, f"{name} {sub_name}")
+
+    found = dict(parsers(build_parser()))
+    assert {"modsnake pipeline", "modsnake eval", "modsnake export-usd", "modsnake render"} <= set(found)
+    for name, sub in found.items():
+        if isinstance(next((a for a in sub._actions if isinstance(a, argparse._SubParsersAction)), None),
+                      argparse._SubParsersAction):
+            continue  # `train` lists its stages instead
+        assert sub.description and len(sub.description) > 10, name
+    assert "near-0% success is expected" in found["modsnake pipeline"].format_help()

@@ -114,10 +114,6 @@ class ActorCritic(nn.Module):
         mean = self.actor(obs)
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean)), self.critic(obs).squeeze(-1)
 
-    def act_deterministic(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action (evaluation)."""
-        return self.actor(obs)
-
 
 class SharedAdam(torch.optim.Adam):
     """Adam whose moment estimates and step counts sit in shared memory: all workers update one set."""

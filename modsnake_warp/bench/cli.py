@@ -140,7 +140,9 @@ def cmd_bench(args) -> int:
 def add_bench_command(sub) -> None:
     """Register `modsnake bench` on the CLI's subparsers."""
     b = sub.add_parser("bench", help="throughput: raw sim, local / reuse / flat envs, fold kernels vs torch, "
-                                     "plain MuJoCo on CPU, training; a profile of one env step")
+                                     "plain MuJoCo on CPU, training; a profile of one env step",
+                       description="Throughput in one run: raw sim, the local / reuse / flat envs, fold kernels vs "
+                                   "torch, plain MuJoCo on the CPU, training iterations; a profile of one env step.")
     b.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     b.add_argument("--worlds", type=positive_int("--worlds"), nargs="+", default=[256, 1024],
                    help="world counts (default 256 1024; on a GPU try 4096 16384 65536)")

@@ -282,13 +282,17 @@ def cmd_export_usd(args) -> int:
 
 def add_usd_commands(subparsers) -> None:
     """Register ``export-asset`` and ``export-usd`` on the ``modsnake`` parser's subparsers."""
-    ea = subparsers.add_parser("export-asset", help="write the snake as a USD physics asset (UsdPhysics articulation)")
+    ea = subparsers.add_parser("export-asset", help="write the snake as a USD physics asset (UsdPhysics articulation)",
+                               description="Write an n x k snake as a USD physics asset (UsdPhysics articulation "
+                                           "with its joints, limits and drives).")
     ea.add_argument("--folds", type=int, default=2, help="folds n (default 2)")
     ea.add_argument("--joints", type=int, default=6, help="revolute joints per fold k (default 6)")
     ea.add_argument("--out", required=True, help="output file: .usda (text), .usdc or .usd (binary)")
     ea.set_defaults(func=cmd_export_asset)
 
-    ex = subparsers.add_parser("export-usd", help="roll a policy out and write a time-sampled USD stage")
+    ex = subparsers.add_parser("export-usd", help="roll a policy out and write a time-sampled USD stage",
+                               description="Roll a policy (or random actions) out and write a time-sampled USD stage "
+                                           "(link transforms, goal markers), envs side by side.")
     src = ex.add_mutually_exclusive_group(required=True)
     src.add_argument("--policy", help="a directory written by 'modsnake train'")
     src.add_argument("--random", action="store_true", help="random actions instead of a policy")
