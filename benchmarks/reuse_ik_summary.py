@@ -1,5 +1,7 @@
 """Collect layer-2 runs (metrics.json of `modsnake train global`) into one JSON: held-out success, the chosen
-iteration, the validation history, the command's settings.
+iteration, the validation history, the command's settings; and per (folds, iterations) the seeds' held-out
+success with its IQM and 95 % bootstrap interval (modsnake_warp.stats; with 3 seeds the IQM is the mean and the
+interval spans min..max).
 
     python benchmarks/reuse_ik_summary.py RUN_DIR... --out docs/reuse_ik/layer2_cpu.json
 """
@@ -35,13 +37,21 @@ def main():
     p.add_argument("runs", nargs="+")
     p.add_argument("--out", required=True)
     a = p.parse_args()
+    from modsnake_warp.stats import seed_summary
+
     rows = [summarize(r) for r in a.runs]
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["folds"], r["iterations"]), {})[r["seed"]] = r["held_out_success"]
+    table = [{"folds": n, "iterations": it, **seed_summary(per_seed)} for (n, it), per_seed in sorted(groups.items())]
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out, "w") as f:
-        json.dump({"runs": rows}, f, indent=1)
+        json.dump({"runs": rows, "table": table}, f, indent=1)
     for r in rows:
         print(f"{r['run']}: {r['folds']} folds seed {r['seed']}: held-out {100 * r['held_out_success']:.1f} % "
               f"(iteration {r['selected_iteration']}), best validation {100 * max(v for _, v in r['validation']):.1f} %")
+    for t in table:
+        print(f"{t['folds']} folds, {t['iterations']} it: {json.dumps(t)}")
 
 
 if __name__ == "__main__":

@@ -62,10 +62,17 @@ class _Runner(OnPolicyRunner):
 
 
 class PPOTrainer:
-    """rsl-rl PPO on ``env`` with ``runner_cfg`` (rsl-rl 5.5.1 dict). TensorBoard goes to ``log_dir`` if given."""
+    """rsl-rl PPO on ``env`` with ``runner_cfg`` (rsl-rl 5.5.1 dict). TensorBoard goes to ``log_dir`` if given.
 
-    def __init__(self, env, runner_cfg: dict, log_dir: str | None = None, device: str = "cpu"):
+    ``update_threads``: torch threads during the PPO update alone (collection keeps one). The env is idle while
+    the update runs (one process steps its worlds, or ProcessVecEnv's workers wait for the next action), so on
+    a CPU whose other cores nobody else uses the update can take them; where other runs share the cores (compare
+    --jobs, torchrun ranks, two trainings at once) more threads contend and are far slower (measured: 20-50x)."""
+
+    def __init__(self, env, runner_cfg: dict, log_dir: str | None = None, device: str = "cpu",
+                 update_threads: int = 1):
         self.env = env
+        self.update_threads = update_threads
         cfg = {**runner_cfg, "algorithm": dict(runner_cfg["algorithm"])}
         # Ours, not rsl-rl's: start the actor at a zero mean action (the prior of a residual-style action).
         zero_init = bool(cfg.pop("zero_init_actor_output", False))
@@ -132,6 +139,17 @@ class PPOTrainer:
         return self.alg.get_policy()
 
     # ------------------------------------------------------------------ training
+    def _update(self):
+        """alg.update() with :attr:`update_threads` torch threads, one again afterwards."""
+        if self.update_threads <= 1:
+            return self.alg.update()
+        before = torch.get_num_threads()
+        torch.set_num_threads(self.update_threads)
+        try:
+            return self.alg.update()
+        finally:
+            torch.set_num_threads(before)
+
     def learn(self, iterations: int, on_iteration=None) -> TrainState:
         """Run ``iterations`` PPO iterations. ``on_iteration(trainer, info)`` is called after each one with
         ``info = {"iteration", "env_steps", "wall_s", "train_success", "mean_reward", "task_reward", "collect_s",
@@ -168,7 +186,7 @@ class PPOTrainer:
                         successes.append(float(extras["log"]["/success_rate"]))
                 t1 = time.time()
                 alg.compute_returns(obs)
-            loss = alg.update()
+            loss = self._update()
             t2 = time.time()
             st = self.state
             with contextlib.redirect_stdout(io.StringIO()):  # keep TensorBoard, drop rsl-rl's console block
