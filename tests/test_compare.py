@@ -10,22 +10,23 @@ import numpy as np
 import pytest
 import torch
 
-from modsnake_warp import compare as cmp
 from modsnake_warp.cli import main
-from modsnake_warp.compare import (
+from modsnake_warp.compare import config as cmp_config
+from modsnake_warp.compare.config import (
     CURVE_COLUMNS,
     REWARD_COLUMNS,
     CompareConfig,
     config_from_flags,
-    discover,
-    first_crossing,
     iterations_within,
     only_arg,
     parse_only,
-    report,
-    run_one,
-    scaling_report,
+    run_dir,
+    snake_of,
 )
+from modsnake_warp.compare.methods import _global_preset, _run_a3c
+from modsnake_warp.compare.report import discover, first_crossing, report, step_resolution
+from modsnake_warp.compare.runs import _same_run, run_one
+from modsnake_warp.compare.scaling import scaling_report
 from modsnake_warp.curves import Curve
 from modsnake_warp.envs import ReuseConfig
 from modsnake_warp.train.a3c import RunningNorm
@@ -82,7 +83,7 @@ def test_no_point_past_the_budget_is_counted():
     assert first_crossing(pts, 0.8, budget=10_000_000) == 9_994_240
     its = iterations_within(10_000_000 - 7_372_800, 20_480, "layer-2")
     assert its == 128 and 7_372_800 + its * 20_480 <= 10_000_000 < 7_372_800 + (its + 1) * 20_480
-    assert cmp.step_resolution(pts) == 9_994_240
+    assert step_resolution(pts) == 9_994_240
     from modsnake_warp.validate import ConfigError
 
     with pytest.raises(ConfigError, match="--budget: 100 steps leave no room for one flat PPO iteration"):
@@ -99,11 +100,11 @@ def test_a3c_stops_early_enough_that_its_workers_cannot_pass_the_budget(tmp_path
         return {"success_rate": 0.0, "env_steps": 0, "train_wall_s": 0.0}
 
     monkeypatch.setattr(training, "train_a3c_stage", fake_a3c)
-    cmp._run_a3c(str(tmp_path), CompareConfig(budget=10_000_000), 0, "cpu", print)
+    _run_a3c(str(tmp_path), CompareConfig(budget=10_000_000), 0, "cpu", print)
     # Default A3C: 2 workers x 64 worlds x 5-step rollouts; each may start one more rollout below the total.
     assert seen["a3c"]["total_env_steps"] == 10_000_000 - 2 * 64 * 5 + 1
     assert seen["spec"] == {"n": 2}
-    cmp._run_a3c(str(tmp_path), CompareConfig(budget=3000, quick=True, folds=4), 0, "cpu", print)
+    _run_a3c(str(tmp_path), CompareConfig(budget=3000, quick=True, folds=4), 0, "cpu", print)
     assert seen["a3c"]["total_env_steps"] == 3000 - 2 * 8 * 5 + 1 and seen["a3c"]["hidden"] == [32, 32]
     assert seen["spec"] == {"n": 4}
 
@@ -154,7 +155,7 @@ U = 10_000  # the hand-made runs below count env steps in units of U
 def _write_run(out, method, seed, points, budget=1000, folds=2, final=0.9, **extra):
     points = [(U * s, r) for s, r in points]
     budget *= U
-    d = cmp.run_dir(out, method, seed)
+    d = run_dir(out, method, seed)
     os.makedirs(d, exist_ok=True)
     run = {"method": method, "seed": seed, "budget": budget, "eval_every": 100 * U, "eval_episodes": 8, "quick": False,
            "folds": folds, "local_iterations": None, "final_success_rate": final, "env_steps": points[-1][0],
@@ -245,7 +246,7 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     from modsnake_warp.policy_io import load_policy_dir
     from modsnake_warp.train import driver as training
 
-    monkeypatch.setattr(cmp, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
+    monkeypatch.setattr(cmp_config, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
     calls = []
 
     def rigged(env, act):  # the first validation of layer 1 (iteration 1) scores 100 %: it becomes the best
@@ -259,9 +260,9 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     res = run_one(out, cfg, "reuse", 0, "cpu", print)
     assert (res["local_selected_iteration"], res["local_iterations_trained"]) == (1, 3)
     seam_steps = 3 * 16 * 24
-    local_dir = os.path.join(cmp.run_dir(out, "reuse", 0), "local")
-    _, preset, _ = cmp._global_preset(cfg, 0)
-    env = ReuseEnv(cmp.snake_of(cfg), load_policy_dir(local_dir), ReachConfig.from_dict(preset["reach"]).held_out(),
+    local_dir = os.path.join(run_dir(out, "reuse", 0), "local")
+    _, preset, _ = _global_preset(cfg, 0)
+    env = ReuseEnv(snake_of(cfg), load_policy_dir(local_dir), ReachConfig.from_dict(preset["reach"]).held_out(),
                    ReuseConfig.from_dict(preset["reuse"]), cfg.eval_episodes, "cpu", seed=HELD_OUT_SEED)
     want = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
     at_seam = [p for p in res["points"] if p["env_steps"] == seam_steps]
@@ -360,9 +361,9 @@ def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):
     assert got.num_envs == 4096 and set(got.methods) == {"a3c", "flat"}
     a3c = json.load(open(os.path.join(d, "a3c", "seed0", "curve.json")))
     flat = json.load(open(os.path.join(d, "flat", "seed0", "curve.json")))
-    assert cmp._same_run(a3c, got, "a3c") and cmp._same_run(flat, got, "flat")
-    other = cmp.CompareConfig(**{**vars(got), "num_envs": 1024})
-    assert cmp._same_run(a3c, other, "a3c") and not cmp._same_run(flat, other, "flat")
+    assert _same_run(a3c, got, "a3c") and _same_run(flat, got, "flat")
+    other = CompareConfig(**{**vars(got), "num_envs": 1024})
+    assert _same_run(a3c, other, "a3c") and not _same_run(flat, other, "flat")
 
 
 def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):
