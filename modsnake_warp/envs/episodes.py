@@ -74,6 +74,8 @@ class ReachEpisodes:
     _diverged: wp.array | None = None
     _diverged_t: torch.Tensor
     diverged_total: int = 0
+    # Set when episodes end: the ended episodes' last observations [W, obs_dim] (rows of other worlds stale).
+    final_obs: torch.Tensor
 
     def _reset(self, mask: torch.Tensor) -> None:
         raise NotImplementedError
@@ -103,6 +105,11 @@ class ReachEpisodes:
     def get_observations(self) -> TensorDict:
         """Current observations as ``{"policy": [num_envs, obs_dim]}`` (a copy)."""
         return TensorDict({"policy": self.obs.clone()}, batch_size=[self.num_envs])
+
+    def new_episodes(self) -> TensorDict:
+        """Every world on to its next episode (the goal stream goes on, as after a time-out)."""
+        self._reset(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self.get_observations()
 
     def restart(self) -> TensorDict:
         """Every world back to episode 0 of its goal stream (the same goals as after construction)."""
@@ -154,5 +161,8 @@ class ReachEpisodes:
                 log["/success_rate"] = (self.dist[time_out] < self.cfg.success_threshold).float().mean()
                 log["/final_distance"] = self.dist[time_out].mean()
             self.last_final_dist = final[done].clone()
+            # The ended episodes' last observations (their worlds restart below): what a Gymnasium vector env
+            # hands back as final_obs, so a learner can bootstrap from a truncated episode's real last state.
+            self.final_obs = self.obs.clone()
             self._reset(done)
         return self.get_observations(), reward, done.clone(), {"time_outs": time_out.clone(), "log": log}
