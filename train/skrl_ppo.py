@@ -1,0 +1,152 @@
+"""skrl's PPO on our tasks through Gymnasium: the flat and reuse tasks as ``SnakeVectorEnv`` (modsnake_warp.envs.gym),
+wrapped by skrl's own Gymnasium wrapper, trained by skrl's ``PPO`` agent and ``SequentialTrainer``; the
+deterministic policy is then judged on held-out goals with the same episodes and success rule as every other
+method (needs the ``ecosystem`` extra).
+
+The settings mirror our rsl-rl presets where skrl has the same knob (rollouts per update, epochs, mini-batches,
+learning rate with a KL-adaptive schedule, entropy, clip, GAE, observation normalisation, ELU MLPs of the
+preset's widths, initial action std), so the comparison is of two implementations of one algorithm on one task.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import warnings
+
+import torch
+import torch.nn as nn
+
+from modsnake_warp.validate import ConfigError
+
+
+def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(inp, h), nn.ELU()]
+        inp = h
+    layers.append(nn.Linear(inp, out))
+    return nn.Sequential(*layers)
+
+
+def _models(observation_space, action_space, device, hidden, init_std: float):
+    """skrl's Gaussian policy and deterministic value model, ELU MLPs of ``hidden``."""
+    from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
+
+    n_obs, n_act = observation_space.shape[0], action_space.shape[0]
+
+    class Policy(GaussianMixin, Model):
+        def __init__(self):
+            Model.__init__(self, observation_space=observation_space, action_space=action_space, device=device)
+            GaussianMixin.__init__(self, clip_actions=False, clip_log_std=True, min_log_std=-20.0, max_log_std=2.0)
+            self.net = _mlp(n_obs, hidden, n_act)
+            self.log_std_parameter = nn.Parameter(torch.full((n_act,), math.log(init_std)))
+
+        def compute(self, inputs, role=""):
+            return self.net(inputs["observations"]), {"log_std": self.log_std_parameter}
+
+    class Value(DeterministicMixin, Model):
+        def __init__(self):
+            Model.__init__(self, observation_space=observation_space, action_space=action_space, device=device)
+            DeterministicMixin.__init__(self, clip_actions=False)
+            self.net = _mlp(n_obs, hidden, 1)
+
+        def compute(self, inputs, role=""):
+            return self.net(inputs["observations"]), {}
+
+    return Policy().to(device), Value().to(device)
+
+
+def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_steps: int = 1_000_000, seed: int = 0,
+                   device: str = "cpu", local: str | None = None, spec: dict | None = None, reach: dict | None = None,
+                   reuse: dict | None = None, eval_episodes: int = 1000, quiet: bool = False) -> dict:
+    """Train skrl's PPO on ``stage`` ("flat" or "global") for ``env_steps`` env steps (rounded down to whole
+    rollouts of all worlds) into ``out`` (metrics.json, the actor as policy.pt state dict); returns the metrics.
+    ``spec`` / ``reach`` / ``reuse`` and ``local`` as for the Gymnasium ids; the other settings are the stage's
+    rsl-rl preset's."""
+    import skrl
+    from skrl.agents.torch.ppo import PPO, PPO_CFG
+    from skrl.envs.wrappers.torch import wrap_env
+    from skrl.memories.torch import RandomMemory
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+    from skrl.resources.schedulers.torch import KLAdaptiveLR
+    from skrl.trainers.torch import SequentialTrainer
+
+    from modsnake_warp.envs.gym import SnakeVectorEnv
+    from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
+    from modsnake_warp.policy_io import write_json
+
+    from .presets import load_preset
+
+    if stage not in ("flat", "global"):
+        raise ConfigError(f"stage: got {stage!r}, allowed: ('flat', 'global') (skrl trains the n-fold tasks)")
+    preset = load_preset(stage)
+    runner, alg = preset["runner"], preset["runner"]["algorithm"]
+    num_envs = num_envs or preset["num_envs"]
+    task = {"spec": spec, "reach": reach, "reuse": reuse, "local": local, "device": device}
+    task = {k: v for k, v in task.items() if v is not None}
+    if quiet:  # skrl logs every wrapper and trainer event at INFO
+        skrl.logger.setLevel(logging.WARNING)
+    skrl.config.torch.key = seed
+    torch.manual_seed(seed)
+    vec = SnakeVectorEnv(stage, num_envs, torch_arrays=True, seed=seed, **task)
+    env = wrap_env(vec, wrapper="gymnasium")
+    rollouts = runner["num_steps_per_env"]
+    updates = env_steps // (rollouts * num_envs)
+    if updates < 1:
+        raise ConfigError(f"env_steps: got {env_steps}, allowed: at least one rollout of all worlds "
+                          f"({rollouts * num_envs} steps)")
+    actor = runner["actor"]
+    policy, value = _models(env.observation_space, env.action_space, env.device, actor["hidden_dims"],
+                            actor["distribution_cfg"]["init_std"])
+    memory = RandomMemory(memory_size=rollouts, num_envs=num_envs, device=env.device)
+    cfg = PPO_CFG(
+        rollouts=rollouts, learning_epochs=alg["num_learning_epochs"], mini_batches=alg["num_mini_batches"],
+        discount_factor=alg["gamma"], gae_lambda=alg["lam"], learning_rate=alg["learning_rate"],
+        learning_rate_scheduler=KLAdaptiveLR if alg["schedule"] == "adaptive" else None,
+        learning_rate_scheduler_kwargs={"kl_threshold": alg["desired_kl"]} if alg["schedule"] == "adaptive" else {},
+        observation_preprocessor=RunningStandardScaler,
+        observation_preprocessor_kwargs={"size": env.observation_space, "device": env.device},
+        grad_norm_clip=alg["max_grad_norm"], ratio_clip=alg["clip_param"], value_clip=alg["clip_param"],
+        entropy_loss_scale=alg["entropy_coef"], value_loss_scale=alg["value_loss_coef"],
+        time_limit_bootstrap=True,  # our episodes end by time-out (truncation), as rsl-rl bootstraps them
+    )
+    cfg.experiment.directory = os.path.join(out, "skrl")
+    cfg.experiment.write_interval = 0
+    cfg.experiment.checkpoint_interval = 0
+    agent = PPO(models={"policy": policy, "value": value}, memory=memory, observation_space=env.observation_space,
+                action_space=env.action_space, device=env.device, cfg=cfg)
+    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": updates * rollouts, "headless": True,
+                                                             "disable_progressbar": quiet})
+    t0 = time.time()
+    with warnings.catch_warnings():  # skrl's wrapper re-wraps our torch tensors with torch.tensor (a copy, noted)
+        warnings.filterwarnings("ignore", message="To copy construct from a tensor")
+        trainer.train()
+    wall = time.time() - t0
+
+    # the running normaliser the policy was trained behind (skrl's private attribute; an identity function when
+    # no preprocessor is configured)
+    scaler = getattr(agent, "_observation_preprocessor", None)
+    scaler = scaler if isinstance(scaler, nn.Module) else None
+
+    @torch.inference_mode()
+    def act(obs):
+        x = obs["policy"]
+        return policy.net(scaler(x) if scaler is not None else x)
+
+    from modsnake_warp.envs.gym import build_task_env
+
+    test_env = build_task_env(stage, eval_episodes, seed=HELD_OUT_SEED, held_out=True, **task)
+    final = run_episodes(test_env, act)
+    os.makedirs(out, exist_ok=True)
+    torch.save({"policy": policy.state_dict(), "preprocessor": scaler.state_dict() if scaler is not None else None},
+               os.path.join(out, "policy.pt"))
+    metrics = {"stage": stage, "trainer": f"skrl {skrl.__version__} PPO", "success_rate": final["success_rate"],
+               "mean_final_distance_m": final["mean_final_distance_m"],
+               "median_final_distance_m": final["median_final_distance_m"], "eval_episodes": final["episodes"],
+               "env_steps": updates * rollouts * num_envs, "num_envs": num_envs, "train_wall_s": round(wall, 2),
+               "seed": seed, "device": device, "task": {k: v for k, v in task.items() if k != "device"}}
+    write_json(os.path.join(out, "metrics.json"), metrics)
+    return metrics
