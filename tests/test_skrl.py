@@ -38,3 +38,19 @@ def test_skrl_ppo_refuses_what_it_cannot_train(tmp_path):
         train_skrl_ppo("local", str(tmp_path / "x"))
     with pytest.raises(ConfigError, match=r"env_steps: got 10, allowed: at least one rollout"):
         train_skrl_ppo("flat", str(tmp_path / "y"), num_envs=8, env_steps=10)
+
+
+def test_compare_runs_skrl_ppo_beside_our_flat_ppo(tmp_path, capsys):
+    from modsnake_warp.cli import main
+
+    out = str(tmp_path / "cmp")
+    assert main(["compare", "--quick", "--methods", "flat", "skrl_ppo", "--out", out]) == 0
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert set(summary["methods"]) == {"flat", "skrl_ppo"}
+    curve = json.load(open(os.path.join(out, "skrl_ppo", "seed0", "curve.json")))
+    steps = [p["env_steps"] for p in curve["points"]]
+    assert steps[0] == 0 and steps == sorted(steps) and steps[-1] == curve["env_steps"] <= 3000
+    assert all(p["phase"] == "skrl PPO" for p in curve["points"])
+    capsys.readouterr()
+    assert main(["compare", "--quick", "--methods", "flat", "skrl_ppo", "--out", out]) == 0
+    assert capsys.readouterr().out.count("done before") == 2  # finished runs are read back, not retrained

@@ -61,11 +61,12 @@ def _models(observation_space, action_space, device, hidden, init_std: float):
 
 def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_steps: int = 1_000_000, seed: int = 0,
                    device: str = "cpu", local: str | None = None, spec: dict | None = None, reach: dict | None = None,
-                   reuse: dict | None = None, eval_episodes: int = 1000, quiet: bool = False) -> dict:
+                   reuse: dict | None = None, eval_episodes: int = 1000, quiet: bool = False, curve=None) -> dict:
     """Train skrl's PPO on ``stage`` ("flat" or "global") for ``env_steps`` env steps (rounded down to whole
     rollouts of all worlds) into ``out`` (metrics.json, the actor as policy.pt state dict); returns the metrics.
     ``spec`` / ``reach`` / ``reuse`` and ``local`` as for the Gymnasium ids; the other settings are the stage's
-    rsl-rl preset's."""
+    rsl-rl preset's. With a :class:`~modsnake_warp.curves.Curve` the deterministic policy is judged on held-out
+    goals at its env-step intervals (training runs one rollout and update at a time), as `compare` needs."""
     import skrl
     from skrl.agents.torch.ppo import PPO, PPO_CFG
     from skrl.envs.wrappers.torch import wrap_env
@@ -118,14 +119,12 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     cfg.experiment.checkpoint_interval = 0
     agent = PPO(models={"policy": policy, "value": value}, memory=memory, observation_space=env.observation_space,
                 action_space=env.action_space, device=env.device, cfg=cfg)
-    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": updates * rollouts, "headless": True,
-                                                             "disable_progressbar": quiet})
-    t0 = time.time()
-    with warnings.catch_warnings():  # skrl's wrapper re-wraps our torch tensors with torch.tensor (a copy, noted)
-        warnings.filterwarnings("ignore", message="To copy construct from a tensor")
-        trainer.train()
-    wall = time.time() - t0
-
+    # One rollout and update per train() call when a curve is judged between them; skrl's PPO counts its rollout
+    # steps itself, so the updates fall where one long call would put them.
+    chunk = rollouts if curve is not None else updates * rollouts
+    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": chunk, "headless": True,
+                                                             "disable_progressbar": quiet,
+                                                             "close_environment_at_exit": False})
     # the running normaliser the policy was trained behind (skrl's private attribute; an identity function when
     # no preprocessor is configured)
     scaler = getattr(agent, "_observation_preprocessor", None)
@@ -139,6 +138,21 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     from modsnake_warp.envs.gym import build_task_env
 
     test_env = build_task_env(stage, eval_episodes, seed=HELD_OUT_SEED, held_out=True, **task)
+    if curve is not None:
+        curve_env = build_task_env(stage, curve.episodes, seed=HELD_OUT_SEED, held_out=True, **task)
+        curve.evaluate = lambda pol: run_episodes(curve_env, pol)
+        curve.start(act)
+    t0, done = time.time(), 0
+    with warnings.catch_warnings():  # skrl's wrapper re-wraps our torch tensors with torch.tensor (a copy, noted)
+        warnings.filterwarnings("ignore", message="To copy construct from a tensor")
+        while done < updates * rollouts:
+            trainer.train()
+            done += chunk
+            if curve is not None:
+                steps = done * num_envs
+                info = {"env_steps": steps, "wall_s": time.time() - t0, "task_reward": None}
+                curve.after_iteration(act, info, last=done >= updates * rollouts)
+    wall = time.time() - t0
     final = run_episodes(test_env, act)
     os.makedirs(out, exist_ok=True)
     torch.save({"policy": policy.state_dict(), "preprocessor": scaler.state_dict() if scaler is not None else None},
