@@ -36,10 +36,14 @@ def main():
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("runs", nargs="+")
     p.add_argument("--out", required=True)
+    p.add_argument("--extra", action="append", default=[], metavar="JSON",
+                   help="a record of a run whose metrics.json was overwritten (by a --resume), e.g. its held-out "
+                        "success at 150 iterations read from its log: keys run, folds, seed, iterations, "
+                        "held_out_success, source")
     a = p.parse_args()
     from modsnake_warp.stats import seed_summary
 
-    rows = [summarize(r) for r in a.runs]
+    rows = [summarize(r) for r in a.runs] + [json.loads(x) for x in a.extra]
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["folds"], r["iterations"]), {})[r["seed"]] = r["held_out_success"]
@@ -48,8 +52,9 @@ def main():
     with open(a.out, "w") as f:
         json.dump({"runs": rows, "table": table}, f, indent=1)
     for r in rows:
+        best = max((v for _, v in r.get("validation", [])), default=float("nan"))
         print(f"{r['run']}: {r['folds']} folds seed {r['seed']}: held-out {100 * r['held_out_success']:.1f} % "
-              f"(iteration {r['selected_iteration']}), best validation {100 * max(v for _, v in r['validation']):.1f} %")
+              f"(iteration {r.get('selected_iteration')}), best validation {100 * best:.1f} %")
     for t in table:
         print(f"{t['folds']} folds, {t['iterations']} it: {json.dumps(t)}")
 

@@ -299,3 +299,16 @@ def test_every_sub_command_says_what_it_does():
             continue  # `train` lists its stages instead
         assert sub.description and len(sub.description) > 10, name
     assert "near-0% success is expected" in found["modsnake pipeline"].format_help()
+
+
+def test_export_usd_random_is_one_fold_as_its_help_says(capsys):
+    from modsnake_warp.cli import build_parser
+    from modsnake_warp.usd.cli import build_rollout_env
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["export-usd", "--help"])
+    assert "for --random 1, one grounded fold" in " ".join(capsys.readouterr().out.split())
+    env, _, stage, _ = build_rollout_env(None, 1)
+    assert (stage, env.spec.n) == ("local", 1)
+    env, _, stage, _ = build_rollout_env(None, 1, folds=2)
+    assert (stage, env.spec.n) == ("flat", 2)
