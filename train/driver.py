@@ -8,6 +8,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -22,6 +23,9 @@ from modsnake_warp.validate import ConfigError
 from .presets import check_counts, load_preset, merge
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import RunDir, recorded_env_steps
+
+if TYPE_CHECKING:
+    from .ppo import PPOTrainer
 
 #: Seed offset of each torchrun rank's worlds (rank 0 keeps the preset's seed): distinct goal streams per rank.
 RANK_SEED_STRIDE = 104_729
@@ -147,10 +151,12 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     Under ``torchrun`` (WORLD_SIZE > 1) every rank steps its own worlds (its own goal seed; on CUDA its own GPU,
     cuda:LOCAL_RANK) and PPO averages the gradients over ranks; only rank 0 evaluates, prints and writes.
 
-    Every check (:func:`check_stage`) runs before ``out`` is created. The exported policy is the best validated
+    Four steps: check (:func:`check_stage`, before ``out`` is created), set up (:func:`_set_up`: envs, trainer,
+    the run directory, a resumed checkpoint), the loop (:class:`_Iterations`: validation, best checkpoint,
+    progress), finish (:func:`_finish`: export, held-out test, metrics). The exported policy is the best validated
     one whose weights this run holds (a resumed run drops a model_best.pt a killed session left behind), and
     metrics.json names its iteration; Ctrl-C saves the checkpoint and exports that policy too."""
-    from .ppo import PPOTrainer, dist_ranks
+    from .ppo import dist_ranks
 
     rank, local_rank, world = dist_ranks()
     main = rank == 0
@@ -158,9 +164,43 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         device = f"cuda:{local_rank}"  # one GPU per rank
     plan = check_stage(stage, out, device=device, overrides=overrides, seed=seed, num_envs=num_envs,
                        iterations=iterations, resume=resume, local_dir=local_dir, force=force, main=main)
-    entry, preset, spec, config, local, run = plan.entry, plan.preset, plan.spec, plan.config, plan.local, plan.run
     progress = Progress(stage, quiet=quiet or not main)
+    s = _set_up(plan, device=device, rank=rank, world=world, resume=resume, local_dir=local_dir, progress=progress)
+    hook = _Iterations(plan, s, device=device, main=main, curve=curve, progress=progress)
+    try:
+        s.trainer.learn(plan.preset["iterations"], hook)
+    except KeyboardInterrupt:
+        if main:
+            _save_interrupted(plan, s, device, progress)
+        sys.exit(130)
+    if hasattr(s.env, "close"):
+        s.env.close()  # worker processes of a ProcessVecEnv
+    if not main:
+        st = s.trainer.state
+        return {"stage": stage, "rank": rank, "world_size": world, "env_steps": st.env_steps,
+                "iterations": st.iteration}
+    return _finish(plan, s, device=device, world=world, curve=curve, progress=progress)
 
+
+@dataclass
+class _Session:
+    """What :func:`_set_up` built for one session of a run."""
+
+    env: Any
+    eval_env: Any  # validation goals (rank 0 only; None on the others)
+    trainer: PPOTrainer
+    t_start: float
+    best: list  # [success rate, iteration] of the weights in model_best.pt (this run's own)
+
+
+def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool, local_dir: str | None,
+            progress: Progress) -> _Session:
+    """The envs and the trainer; then (rank 0) the run directory, created only now that every check passed,
+    with the resumed checkpoint, the frozen local policy's copy and config.json (its sessions)."""
+    from .ppo import PPOTrainer
+
+    main = rank == 0
+    stage, preset, spec, config, local, run = plan.stage, plan.preset, plan.spec, plan.config, plan.local, plan.run
     torch.manual_seed(preset["seed"])
     t_start = time.time()
     env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"] + RANK_SEED_STRIDE * rank, local,
@@ -171,7 +211,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     trainer.session_start = t_start
     if main:
         run.create()  # only now: every configuration error above left nothing behind
-    best = [-1.0, None]  # success rate and iteration of the weights in model_best.pt (this run's own)
+    best = [-1.0, None]
     if resume:
         trainer.load(run.checkpoint)
         progress.say(f"resumed {run.checkpoint} at iteration {trainer.state.iteration}, "
@@ -191,72 +231,84 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     procs = f" in {preset['processes']} processes" if preset["processes"] > 1 else ""
     solver = getattr(env, "solver_name", None) or getattr(env, "sim").solver_name
     ranks = f" x {world} ranks" if world > 1 else ""
-    progress.say(f"{entry.describe(spec)}, {preset['num_envs']} worlds{procs}{ranks} on {device} ({solver}), "
+    progress.say(f"{plan.entry.describe(spec)}, {preset['num_envs']} worlds{procs}{ranks} on {device} ({solver}), "
                  f"{preset['iterations']} iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} "
-                 f"validation goals while training, {preset['eval_episodes']} held-out at the end; writing {out}")
+                 f"validation goals while training, {preset['eval_episodes']} held-out at the end; writing "
+                 f"{run.path}")
+    return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best)
 
-    start_it = trainer.state.iteration
-    end_it = start_it + preset["iterations"]
-    eval_every = preset["eval_every"]
 
-    def validate(tr) -> float:
+class _Iterations:
+    """The loop's per-iteration hook (rank 0): the curve's held-out points, validation every ``eval_every`` and at
+    the end (keeping the best validated weights in model_best.pt), the checkpoint, the progress line."""
+
+    def __init__(self, plan: StagePlan, s: _Session, *, device: str, main: bool, curve, progress: Progress):
+        self.plan, self.s, self.main, self.curve, self.progress = plan, s, main, curve, progress
+        trainer = s.trainer
+        self.end_it = trainer.state.iteration + plan.preset["iterations"]
+        if curve is not None and main:
+            if curve.evaluate is None:
+                curve_env = make_env(plan.stage, plan.spec, plan.config, curve.episodes, device, HELD_OUT_SEED,
+                                     plan.local, held_out=True)
+                curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
+            curve.start(trainer.policy(), trainer.state.wall_s)
+        progress.begin(trainer.state.iteration, self.end_it, trainer.state.wall_s)
+
+    def validate(self, tr) -> float:
+        """One validation evaluation, recorded in the history; the best one's weights saved to model_best.pt."""
         policy = tr.policy()
-        res = run_episodes(eval_env, lambda obs: policy(obs))
-        entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
-                 "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]}
-        tr.state.history.append(entry)
-        if preset["keep_best"] and res["success_rate"] > best[0]:
-            tr.save(run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best validated one
+        res = run_episodes(self.s.eval_env, lambda obs: policy(obs))
+        tr.state.history.append({"iteration": tr.state.iteration, "env_steps": tr.state.env_steps,
+                                 "wall_s": round(tr.state.wall_s, 2), "success_rate": res["success_rate"],
+                                 "mean_final_distance_m": res["mean_final_distance_m"]})
+        best = self.s.best
+        if self.plan.preset["keep_best"] and res["success_rate"] > best[0]:
+            tr.save(self.plan.run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best
             best[:] = [res["success_rate"], tr.state.iteration]
         return res["success_rate"]
 
-    def on_iteration(tr, info):
+    def __call__(self, tr, info) -> None:
         it = info["iteration"]
-        if not main:
+        if not self.main:
             return
-        if curve is not None:
-            curve.after_iteration(tr.policy(), info, last=it == end_it)
-        validation = validate(tr) if (eval_every and it % eval_every == 0) or it == end_it else None
+        preset = self.plan.preset
+        if self.curve is not None:
+            self.curve.after_iteration(tr.policy(), info, last=it == self.end_it)
+        every = preset["eval_every"]
+        validation = self.validate(tr) if (every and it % every == 0) or it == self.end_it else None
         if it % preset["runner"]["save_interval"] == 0:
-            tr.save(run.checkpoint)
-        progress.iteration(info, validation)
+            tr.save(self.plan.run.checkpoint)
+        self.progress.iteration(info, validation)
 
-    if curve is not None and main:
-        if curve.evaluate is None:
-            curve_env = make_env(stage, spec, config, curve.episodes, device, HELD_OUT_SEED, local, held_out=True)
-            curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
-        curve.start(trainer.policy(), trainer.state.wall_s)
-    progress.begin(start_it, end_it, trainer.state.wall_s)
-    try:
-        trainer.learn(preset["iterations"], on_iteration)
-    except KeyboardInterrupt:
-        if main:
-            trainer.save(run.checkpoint)
-            st = trainer.state
-            selected = export_selected(trainer, run, best[1] if preset["keep_best"] else None)
-            run.write_metrics({"stage": stage, "interrupted": True, "selected_iteration": selected,
-                               "selected_validation": best[0] if selected == best[1] else None,
-                               "env_steps": st.env_steps, "iterations": st.iteration,
-                               "train_wall_s": round(st.wall_s, 2), "total_wall_s": round(trainer.total_wall_s(), 2),
-                               "history": st.history, "device": device, "seed": preset["seed"]})
-            what = (f"the best validated policy so far (iteration {selected})" if selected == best[1] else
-                    f"the current policy (iteration {selected}; none validated yet)")
-            progress.say(f"interrupted at iteration {st.iteration}; checkpoint saved to {run.checkpoint} "
-                         f"(--resume); {run.policy} and policy.onnx hold {what}")
-        sys.exit(130)
-    if hasattr(env, "close"):
-        env.close()  # worker processes of a ProcessVecEnv
-    st = trainer.state
-    if not main:
-        return {"stage": stage, "rank": rank, "world_size": world, "env_steps": st.env_steps,
-                "iterations": st.iteration}
+
+def _save_interrupted(plan: StagePlan, s: _Session, device: str, progress: Progress) -> None:
+    """Ctrl-C: the checkpoint, the best validated policy so far exported, metrics.json marked interrupted."""
+    trainer, run, best, preset = s.trainer, plan.run, s.best, plan.preset
     trainer.save(run.checkpoint)
+    st = trainer.state
     selected = export_selected(trainer, run, best[1] if preset["keep_best"] else None)
-    test_env = make_env(stage, spec, config, preset["eval_episodes"], device, HELD_OUT_SEED, local, held_out=True)
+    run.write_metrics({"stage": plan.stage, "interrupted": True, "selected_iteration": selected,
+                       "selected_validation": best[0] if selected == best[1] else None,
+                       "env_steps": st.env_steps, "iterations": st.iteration,
+                       "train_wall_s": round(st.wall_s, 2), "total_wall_s": round(trainer.total_wall_s(), 2),
+                       "history": st.history, "device": device, "seed": preset["seed"]})
+    what = (f"the best validated policy so far (iteration {selected})" if selected == best[1] else
+            f"the current policy (iteration {selected}; none validated yet)")
+    progress.say(f"interrupted at iteration {st.iteration}; checkpoint saved to {run.checkpoint} "
+                 f"(--resume); {run.policy} and policy.onnx hold {what}")
+
+
+def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, progress: Progress) -> dict:
+    """The checkpoint, the selected policy exported, the held-out test, metrics.json; returns the metrics."""
+    trainer, run, preset, st = s.trainer, plan.run, plan.preset, s.trainer.state
+    trainer.save(run.checkpoint)
+    selected = export_selected(trainer, run, s.best[1] if preset["keep_best"] else None)
+    test_env = make_env(plan.stage, plan.spec, plan.config, preset["eval_episodes"], device, HELD_OUT_SEED,
+                        plan.local, held_out=True)
     final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
     s90, t90 = steps_to(st.history, 0.9)
     metrics = {
-        "stage": stage,
+        "stage": plan.stage,
         "success_rate": final["success_rate"],
         "mean_final_distance_m": final["mean_final_distance_m"],
         "median_final_distance_m": final["median_final_distance_m"],
@@ -265,7 +317,7 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         "iterations": st.iteration,
         "train_wall_s": round(st.wall_s, 2),  # collection + updates, every session of the run
         "total_wall_s": round(trainer.total_wall_s(), 2),  # the run's processes, every session (>= train_wall_s)
-        "session_wall_s": round(time.time() - t_start, 2),  # this process only
+        "session_wall_s": round(time.time() - s.t_start, 2),  # this process only
         "selected_iteration": selected,
         "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
@@ -274,14 +326,14 @@ def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         "seed": preset["seed"],
         "world_size": world,  # torchrun ranks (env_steps counts every rank's worlds)
     }
-    if entry.needs_local:
-        metrics["local_env_steps"] = config["local_steps"]
+    if plan.entry.needs_local:
+        metrics["local_env_steps"] = plan.config["local_steps"]
     if curve is not None:
         metrics["curve"], metrics["reward_trend"] = curve.points, curve.rewards
     run.write_metrics(metrics)
     progress.say(f"done: held-out success {100 * final['success_rate']:.1f}% (policy of iteration {selected}) "
                  f"(median final distance {1e3 * final['median_final_distance_m']:.1f} mm) after "
-                 f"{fmt_steps(st.env_steps)} steps, {fmt_time(st.wall_s)} training; policy in {out}/policy.pt")
+                 f"{fmt_steps(st.env_steps)} steps, {fmt_time(st.wall_s)} training; policy in {run.path}/policy.pt")
     return metrics
 
 
