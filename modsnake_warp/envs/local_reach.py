@@ -1,4 +1,6 @@
-"""LocalReachEnv: layer 1 of the method, goal-conditioned reach of one standalone grounded fold."""
+"""LocalReachEnv: layer 1 of the method, goal-conditioned reach of one standalone grounded fold; and the hooks
+through which :class:`~modsnake_warp.envs.carried_reach.CarriedReachEnv` puts that fold on a moving carrier
+(the episode, reward and reset code exist once, here)."""
 
 from __future__ import annotations
 
@@ -25,48 +27,63 @@ class LocalReachEnv(ReachEpisodes, VecEnv):
     limits. Episodes last ``cfg.episode_s``; every termination is a time-out (``extras["time_outs"]``); success
     is the tip within ``cfg.success_threshold`` of the goal at the last step. Goals and start poses come from a
     per-world random stream of ``seed``, so world w sees the same goals whatever the batch size.
+
+    A subclass may simulate carrier folds under the policy's fold (:attr:`CARRIERS`, the policy's fold the last
+    of the chain) and give them actions (:meth:`_carrier_action`) and the goal's per-step frame
+    (:meth:`_goal_in_policy_fold`).
     """
+
+    #: Folds simulated under the policy's fold (0: it is grounded).
+    CARRIERS = 0
 
     def __init__(self, spec: SnakeSpec, cfg: ReachConfig | None = None, num_envs: int = 512, device: str = "cpu",
                  seed: int = 0):
-        self.spec = spec.fold()
         self.cfg = cfg or ReachConfig()
+        self.fold_spec = spec.fold()
+        F = self.CARRIERS + 1  # folds in the simulated chain, the policy's last
+        self.spec = self.fold_spec.replace(n=F) if F > 1 else self.fold_spec
         self.sim = Sim(self.spec, num_envs, device)
         self.seed = int(seed)
         self.num_envs = num_envs
-        self.num_actions = self.spec.k
+        k = self.fold_spec.k
+        self.num_actions = k
         self.max_episode_length = self.cfg.episode_steps(self.spec.control_hz)
         self.device = self.sim.joint_q.device
-        self.obs_dim = fold_obs_dim(self.spec.k)
-        W, k = num_envs, self.spec.k
+        self.obs_dim = fold_obs_dim(k)
+        W, D = num_envs, self.spec.dof
         wd = self.sim.device
-        self._axes = wp.array([AXIS_CODE[self.spec.axis_of(j)] for j in range(k)], dtype=wp.int32, device=wd)
-        self._raw_action = wp.zeros(W * k, dtype=float, device=wd)
-        self._action = wp.zeros(W * k, dtype=float, device=wd)
-        self._prev_action = wp.zeros(W * k, dtype=float, device=wd)
-        self._goal = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
-        self._obs = wp.zeros((W, self.obs_dim), dtype=float, device=wd)
-        self._tip = wp.zeros((W, 1), dtype=wp.vec3, device=wd)
-        self._alloc_episode_buffers()
+        self._axes = wp.array([AXIS_CODE[self.spec.axis_of(j % k)] for j in range(D)], dtype=wp.int32, device=wd)
+        # Per (world, fold) like ReuseEnv's local buffers; a carrier's rows are computed alongside, not used.
+        self._raw_action = wp.zeros(W * D, dtype=float, device=wd)
+        self._action = wp.zeros(W * D, dtype=float, device=wd)
+        self._prev_action = wp.zeros(W * D, dtype=float, device=wd)
+        self._goal = wp.zeros((W, 1), dtype=wp.vec3, device=wd)  # drawn in the mount frame
+        self._obs = wp.zeros((W * F, self.obs_dim), dtype=float, device=wd)
+        self._tip = wp.zeros((W, F), dtype=wp.vec3, device=wd)
+        self._alloc_episode_buffers(points=F, point=F - 1)
         # Zero-copy torch views, bound once.
-        self.raw_action = wp.to_torch(self._raw_action).view(W, k)
-        self.obs = wp.to_torch(self._obs)
+        self.raw_action = wp.to_torch(self._raw_action).view(W, F, k)
+        self.obs = wp.to_torch(self._obs).view(W, F, self.obs_dim)[:, F - 1]
         self.goal = wp.to_torch(self._goal).view(W, 3)
-        self.tip = wp.to_torch(self._tip).view(W, 3)
+        self.tip = wp.to_torch(self._tip).view(W, F, 3)[:, F - 1]
+        self._init_carriers()
         self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
 
     # ------------------------------------------------------------------ VecEnv API
     def step(self, actions: torch.Tensor):
-        """Apply ``actions`` [num_envs, k], advance one control step; returns (obs, rewards, dones, extras)."""
-        self.raw_action.copy_(actions.view(self.num_envs, self.num_actions))
+        """Apply ``actions`` [num_envs, k] to the policy's fold (and a carrier's own to it), advance one control
+        step; returns (obs, rewards, dones, extras)."""
+        c = self.cfg
+        self.raw_action[:, -1].copy_(actions.view(self.num_envs, self.num_actions))
+        if self.CARRIERS:
+            self.raw_action[:, 0].copy_(self._carrier_action())
         launch_apply_fold_actions(
-            raw_action=self._raw_action, clip=self.cfg.action_clip, scale=self.cfg.action_scale,
-            low=self.spec.target_low, high=self.spec.target_high, delta=self.cfg.action_mode == "delta",
-            action=self._action, command=self.sim.command_wp, device=self.sim.device,
+            raw_action=self._raw_action, clip=c.action_clip, scale=c.action_scale, low=self.spec.target_low,
+            high=self.spec.target_high, delta=c.action_mode == "delta", action=self._action,
+            command=self.sim.command_wp, device=self.sim.device,
         )
         self.sim.step()
         self._observe()
-        c = self.cfg
         launch_compute_reach_rewards(
             dist=self._dist, action=self._action, k=self.spec.k, w_distance=c.w_distance,
             w_proximity=c.w_proximity, proximity_scale=c.proximity_scale, w_progress=c.w_progress,
@@ -74,14 +91,35 @@ class LocalReachEnv(ReachEpisodes, VecEnv):
             reward=self._reward, terms=self._terms, device=self.sim.device,
         )
         log = {f"/reward/{name}": self.terms[:, i].mean() for i, name in enumerate(REWARD_TERMS)}
+        self._log_step(log)
         return self._finish_step(self.reward.clone(), log)
+
+    def goal_in_mount(self) -> torch.Tensor:
+        """Goals in the policy's fold's base frame [num_envs, 3] (the mount, for a grounded fold)."""
+        return self.goal
+
+    # ------------------------------------------------------------------ hooks (a carrier's)
+    def _init_carriers(self) -> None:
+        """The carriers' own buffers, before the first episode starts."""
+
+    def _carrier_action(self) -> torch.Tensor:
+        """The carrier folds' raw actions [num_envs, k] this step."""
+        raise NotImplementedError
+
+    def _goal_in_policy_fold(self) -> wp.array:
+        """The goal in each simulated fold's current base frame [W, folds] (Warp), the kernel's input; a grounded
+        fold's base is the mount the goal was drawn in."""
+        return self._goal
+
+    def _log_step(self, log: dict) -> None:
+        """Extra per-step log terms."""
 
     # ------------------------------------------------------------------ internals
     def _observe(self) -> None:
         s = self.sim
         launch_compute_fold_observations(
             fold_base=s.fold_base_wp, fold_tip=s.fold_tip_wp, joint_q=s.joint_q_wp, joint_qd=s.joint_qd_wp,
-            goal_in_base=self._goal, action=self._action, k=self.spec.k, qd_scale=self.cfg.qd_scale,
+            goal_in_base=self._goal_in_policy_fold(), action=self._action, k=self.spec.k, qd_scale=self.cfg.qd_scale,
             err_scale=self.cfg.err_scale, obs=self._obs, tip_in_base=self._tip, dist=self._dist, device=s.device,
         )
 
@@ -90,7 +128,3 @@ class LocalReachEnv(ReachEpisodes, VecEnv):
         self._observe()
         self.prev_dist[mask] = self.dist[mask]
         self.episode_length_buf[mask] = 0
-
-    def goal_in_mount(self) -> torch.Tensor:
-        """Goals in the mount (fold base) frame [num_envs, 3]."""
-        return self.goal
