@@ -312,3 +312,25 @@ def test_export_usd_random_is_one_fold_as_its_help_says(capsys):
     assert (stage, env.spec.n) == ("local", 1)
     env, _, stage, _ = build_rollout_env(None, 1, folds=2)
     assert (stage, env.spec.n) == ("flat", 2)
+
+
+def test_update_threads_preset_key(monkeypatch):
+    import os
+
+    from modsnake_warp.train.driver import resolve_preset
+    from modsnake_warp.train.presets import update_threads
+
+    clean = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    got = subprocess.run([sys.executable, "-c", "import modsnake_warp, os; print(os.environ['OMP_WAIT_POLICY'])"],
+                         env=clean, capture_output=True, text=True, check=True).stdout.strip()
+    assert got == "PASSIVE"  # set before torch loads OpenMP (a user's own setting wins: setdefault)
+    preset = resolve_preset("local", {})
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)))
+    assert update_threads(preset, "cpu") == 4 and update_threads(preset, "cuda:0") == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert update_threads(preset, "cpu") == 1
+    assert update_threads(resolve_preset("local", {"update_threads": 3}), "cpu") == 3
+    with pytest.raises(ConfigError, match=r"preset.update_threads: got 0, allowed: an integer in \[1, 256\]"):
+        resolve_preset("local", {"update_threads": 0})
+    with pytest.raises(ConfigError, match=r"preset.update_threads: got 'many'"):
+        resolve_preset("local", {"update_threads": "many"})

@@ -20,7 +20,7 @@ from modsnake_warp.policy_io import PolicyDir, load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
-from .presets import check_counts, load_preset, merge
+from .presets import check_counts, load_preset, merge, update_threads
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import RunDir, recorded_env_steps
 
@@ -207,7 +207,8 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                    processes=preset["processes"])
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
                         held_out=True) if main else None
-    trainer = PPOTrainer(env, preset["runner"], log_dir=run.tensorboard if main else None, device=device)
+    trainer = PPOTrainer(env, preset["runner"], log_dir=run.tensorboard if main else None, device=device,
+                         update_threads=update_threads(preset, device))
     trainer.session_start = t_start
     if main:
         run.create()  # only now: every configuration error above left nothing behind

@@ -5,6 +5,7 @@ from .runner import ppo_runner
 PRESET = {
     "num_envs": 1024,  # parallel worlds
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
+    "update_threads": "auto",  # torch threads of the PPO update on a CPU ("auto": the usable cores, at most 4)
     "iterations": 300,  # PPO iterations (num_envs * num_steps_per_env env steps each)
     "seed": 0,
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)

@@ -7,6 +7,7 @@ PRESET = {
     # the same physics per iteration as 256 worlds x 5 control steps, and 4x the samples per PPO update.
     "num_envs": 1024,
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
+    "update_threads": "auto",  # torch threads of the PPO update on a CPU ("auto": the usable cores, at most 4)
     "iterations": 150,  # PPO iterations (ik_local + sub-goal, 2 folds, validation: 93.1 % at 25, 93.5 % at 125 of 150;
     #                     the elbow anchor needed 300 for 93.0 %: docs/benchmarks.md §17)
     "seed": 0,

@@ -60,10 +60,32 @@ def check_counts(preset: dict) -> None:
     int_in_range("preset.eval_episodes", preset["eval_episodes"], 1, MAX_WORLDS)
     int_in_range("preset.eval_every", preset["eval_every"], 0, 10_000_000)
     boolean("preset.keep_best", preset["keep_best"])
+    if "update_threads" in preset and preset["update_threads"] != "auto":
+        int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:
         int_in_range("preset.seed", preset["seed"], 0, MAX_SEED)
     if "runner" in preset:
         check_runner(preset["runner"], preset["num_envs"])
+
+
+def update_threads(preset: dict, device: str) -> int:
+    """Torch threads of the PPO update: the preset's number, or for "auto" the cores this process may use (at most
+    4; 1 off the CPU, where the update runs on the GPU). Measured on 2 idle cores (docs/physics.md, the learner):
+    2 threads make the fold preset's update 1.8x faster; collection keeps one (Warp's CPU kernels are single
+    threaded); with OMP_WAIT_POLICY=PASSIVE (set by `import modsnake_warp`) two such trainings at once run as fast
+    as with one thread each."""
+    import os
+
+    value = preset.get("update_threads", 1)
+    if value != "auto":
+        return int(value)
+    if str(device).startswith("cuda"):
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(4, cores))
 
 
 def _check_model(where: str, model: dict, actor: bool) -> None:

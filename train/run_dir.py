@@ -17,9 +17,10 @@ from modsnake_warp.validate import ConfigError
 
 #: What a layer-2 directory copies of its local policy's directory (enough to load and judge it).
 LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
-#: Preset keys a resume may change: how many more iterations, how often it saves and validates (none of them
-#: changes what the policy learns; the validation history records when each evaluation ran).
-RESUME_FREE = ("iterations", "runner.save_interval", "eval_every")
+#: Preset keys a resume may change: how many more iterations, how often it saves and validates, the update's
+#: threads (none of them changes what the policy learns; the validation history records when each evaluation
+#: ran).
+RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads")
 
 
 class RunDir:
