@@ -18,9 +18,10 @@ def test_every_dispatch_lists_the_stages_of_the_table():
     assert list(STAGES) == ["local", "global", "flat", "a3c"]
     for name, entry in STAGES.items():
         assert load_preset(name) == entry.preset and load_preset(name) is not entry.preset  # a copy
-    # compare's methods are the table's, plus reuse_pretrained (the reuse method's last stage alone) and ik (the
-    # textbook controller, no stage: nothing is trained).
-    assert DEFAULT_METHODS == ("reuse", "flat", "a3c") and METHODS == (*DEFAULT_METHODS, "reuse_pretrained", "ik")
+    # compare's methods are the table's, plus reuse_pretrained (the reuse method's last stage alone), ik (the
+    # textbook controller, no stage: nothing is trained) and skrl_ppo (skrl's PPO on the flat stage's task).
+    assert DEFAULT_METHODS == ("reuse", "flat", "a3c")
+    assert METHODS == (*DEFAULT_METHODS, "reuse_pretrained", "ik", "skrl_ppo")
     assert set(RUNNERS) == set(METHODS)
     assert ROLLOUT_ENVS == ("local", "global", "flat")
     assert STAGE_OF == {"local": "local", "reuse": "global", "flat": "flat"}

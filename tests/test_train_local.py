@@ -111,6 +111,8 @@ def test_bad_inputs_give_one_line_errors(trained, tmp_path, capsys):
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
     (corrupt / "model.pt").write_bytes(b"garbage")
+    assert "has no config.json" in error_of(["train", "local", "--out", str(corrupt), "--resume", *TINY], capsys)
+    (corrupt / "config.json").write_text(open(os.path.join(trained, "config.json")).read())
     assert "could not be loaded" in error_of(["train", "local", "--out", str(corrupt), "--resume", *TINY], capsys)
     assert "unknown key 'nope'" in error_of(["train", "local", "--set", "nope=1", "--out", str(tmp_path / "y")], capsys)
     assert "ReachConfig.episode_s" in error_of(

@@ -46,7 +46,10 @@ class RunDir:
         config.json and metrics.json as if the whole run had used the new values."""
         self.check_resumable()
         path = os.path.join(self.path, "config.json")
-        saved = read_object(path, "config.json") if os.path.isfile(path) else {}
+        if not os.path.isfile(path):
+            raise ConfigError(f"--resume: {self.path} has no config.json, allowed: a directory written by 'modsnake "
+                              "train' (a checkpoint alone does not say how its run was trained)")
+        saved = read_object(path, "config.json")
         if saved.get("stage") != stage:
             raise ConfigError(f"--resume: {self.path} holds a {saved.get('stage')!r} run, allowed: 'train "
                               f"{saved.get('stage')}' to continue it (or a new --out for a {stage!r} run)")
