@@ -16,14 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 
 import torch
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from chain_checks import energy_check  # noqa: E402  (a sibling benchmark script)
-from substeps import trajectory  # noqa: E402
+from modsnake_warp.bench.checks import energy_check, trajectory
 
 
 def deviation(q, tip, ref_q, ref_tip) -> dict:

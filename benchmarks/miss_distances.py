@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/design_goals.py, when run as a script
-from design_goals import add_goals_flag, goal_seed  # noqa: E402
+from modsnake_warp.evaluate import add_goals_flag, goal_seed
 
 
 def miss_summary(final_distance_m, threshold_m: float) -> dict:

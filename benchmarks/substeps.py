@@ -18,22 +18,7 @@ import json
 import torch
 import warp as wp
 
-
-def trajectory(spec, worlds: int, steps: int, hold: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(joint_q [steps, W, D], last tip position [steps, W, 3]) of ``spec`` under the fixed target sequence."""
-    from modsnake_warp.sim import Sim
-
-    sim = Sim(spec, worlds, "cpu")
-    g = torch.Generator().manual_seed(0)
-    qs, tips = [], []
-    for t in range(steps):
-        if t % hold == 0:
-            u = torch.rand(worlds, spec.dof, generator=g, dtype=torch.float64)
-            sim.command.copy_((spec.target_low + (spec.target_high - spec.target_low) * u).to(sim.command.dtype))
-        sim.step()
-        qs.append(sim.joint_q.clone())
-        tips.append(sim.fold_tip[:, -1, :3].clone())
-    return torch.stack(qs), torch.stack(tips)
+from modsnake_warp.bench.checks import trajectory  # shared with benchmarks/integrators.py
 
 
 def main():

@@ -11,11 +11,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # benchmarks/design_goals.py, when run as a script
-from design_goals import add_goals_flag, goal_seed  # noqa: E402
+from modsnake_warp.evaluate import add_goals_flag, goal_seed
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,6 +9,24 @@ HELD_OUT_SEED = 1_000_003
 #: Seed of the validation goals that training evaluates on while it runs (curves, best-checkpoint choice):
 #: disjoint from the held-out test goals, so choosing a checkpoint never looks at them.
 VALIDATION_SEED = 2_000_003
+#: ``--goals`` name -> the seed of that goal stream. Design studies (benchmarks/: anchors, ablations, curricula,
+#: presets) choose on the validation goals; the held-out goals are for the final reported numbers only, so a
+#: design choice never looks at the test set. Every benchmark script that evaluates for design takes ``--goals``.
+GOAL_SEEDS = {"validation": VALIDATION_SEED, "held-out": HELD_OUT_SEED}
+DEFAULT_GOALS = "validation"
+
+
+def add_goals_flag(parser) -> None:
+    """Add ``--goals {validation,held-out}`` (default validation) to an argparse parser."""
+    parser.add_argument("--goals", choices=sorted(GOAL_SEEDS), default=DEFAULT_GOALS,
+                        help="goal stream: validation (default; for design choices) or held-out (final numbers only)")
+
+
+def goal_seed(goals: str) -> int:
+    """The seed of the goal stream named ``goals``."""
+    if goals not in GOAL_SEEDS:
+        raise ValueError(f"--goals: got {goals!r}, allowed: {sorted(GOAL_SEEDS)}")
+    return GOAL_SEEDS[goals]
 
 
 @torch.inference_mode()

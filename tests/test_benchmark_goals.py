@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from modsnake_warp.evaluate import HELD_OUT_SEED, VALIDATION_SEED
+from modsnake_warp.evaluate import HELD_OUT_SEED, VALIDATION_SEED, goal_seed
 
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
 
@@ -24,21 +24,19 @@ def _load(name):
                                         ("miss_distances", ["--policy", "runs/g"])])
 def test_design_scripts_default_to_the_validation_goals(name, argv):
     mod = _load(name)
-    goals = _load("design_goals")
     args = mod.build_parser().parse_args(argv)
-    assert args.goals == "validation" and goals.goal_seed(args.goals) == VALIDATION_SEED
+    assert args.goals == "validation" and goal_seed(args.goals) == VALIDATION_SEED
     held = mod.build_parser().parse_args([*argv, "--goals", "held-out"])
-    assert goals.goal_seed(held.goals) == HELD_OUT_SEED
+    assert goal_seed(held.goals) == HELD_OUT_SEED
     with pytest.raises(SystemExit):
         mod.build_parser().parse_args([*argv, "--goals", "test"])
 
 
 def test_no_benchmark_script_picks_the_held_out_goals_itself():
-    # Every script that evaluates a policy must take --goals, and only design_goals.py names the held-out seed.
+    # Every script that evaluates a policy must take --goals (modsnake_warp.evaluate's), and none names the
+    # held-out seed itself.
     for path in glob.glob(os.path.join(BENCH, "*.py")):
         text = open(path).read()
-        if os.path.basename(path) == "design_goals.py":
-            continue
         assert "HELD_OUT_SEED" not in text, path
         if "run_episodes" in text or "evaluate_policy_dir" in text:
             assert "add_goals_flag(" in text and "goal_seed(" in text, path
