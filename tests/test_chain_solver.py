@@ -237,3 +237,17 @@ def test_spec_accepts_chain_and_odd_substeps():
     sim = Sim(spec, 1, "cpu")
     sim.step()
     assert math.isfinite(float(sim.joint_q.sum()))
+
+
+def test_default_substeps_follow_a_second_solvers_trajectory():
+    """Against Newton's MuJoCo solver at 0.5 ms (an independent implementation), 1 s of random targets on the
+    default 2-fold servo snake: the chain solver at its default substeps stays within what docs/physics.md
+    measured over 4 s (4 mrad max), with margin. Running 1 of its 8 substeps (each dt/8) fails this test and passes
+    every other test in this file (checked): only a trajectory against a second solver sees it."""
+    from modsnake_warp.bench.checks import trajectory
+
+    spec = SnakeSpec(n=2)
+    ref_q, _ = trajectory(spec.replace(solver="mujoco", substeps=40), 4, 50, 25)
+    q, _ = trajectory(spec.replace(solver="chain"), 4, 50, 25)
+    dev = float((q - ref_q).abs().max())
+    assert dev < 0.012, f"chain solver {1e3 * dev:.1f} mrad from fine-step MuJoCo"
