@@ -251,3 +251,51 @@ def test_default_substeps_follow_a_second_solvers_trajectory():
     q, _ = trajectory(spec.replace(solver="chain"), 4, 50, 25)
     dev = float((q - ref_q).abs().max())
     assert dev < 0.012, f"chain solver {1e3 * dev:.1f} mrad from fine-step MuJoCo"
+
+
+def test_each_world_falls_under_its_own_gravity(device):
+    """Per-world gravity (Newton's model.gravity [worlds + 1], the last entry the global one): every chain's
+    accelerations match the Lagrangian reference under its own world's gravity."""
+    rng = np.random.default_rng(7)
+    model = random_chain_model(rng, links=5, worlds=3, device=device)
+    g = np.array([[0.0, 0.0, -9.81], [0.0, 0.0, -1.62], [3.0, 0.0, -5.0], [0.0, 0.0, -9.81]], dtype=np.float32)
+    assert model.gravity.shape[0] == len(g)
+    model.gravity.assign(g)
+    inputs = random_inputs(rng, model)
+    got = kernel_qdd(model, inputs, 0.005)
+    starts = model.articulation_start.numpy()
+    world = model.body_world.numpy()[model.joint_child.numpy()[starts[:-1]]]
+    f64 = {k: v.astype(np.float64) for k, v in inputs.items()}
+    params = {k: getattr(model, f"joint_{k}").numpy().astype(np.float64)
+              for k in ("target_ke", "target_kd", "limit_lower", "limit_upper", "limit_ke", "limit_kd")}  # fmt: skip
+    for a, w in enumerate(world):
+        js = slice(int(starts[a]), int(starts[a + 1]))
+        tau, diag = drive_terms(f64["q"][js], f64["qd"][js], 0.005, f64["target_q"][js], f64["target_qd"][js],
+                                f64["joint_f"][js], *(params[k][js] for k in params))
+        want = ChainReference(model, js.start, js.stop - js.start).qdd(f64["q"][js], f64["qd"][js], tau,
+                                                                      g[w].astype(np.float64), diag)
+        assert_allclose(got[js], want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
+    assert sorted(set(world.tolist())) == [0, 1, 2]
+
+
+def test_a_target_past_the_limit_settles_where_drive_and_limit_spring_balance():
+    """Gravity off, one revolute chain joint driven to 2.5 rad past a 1.0 rad limit: at rest the drive and the
+    limit spring balance, ke (q* - q) = limit_ke (q - limit), q = (ke q* + limit_ke limit) / (ke + limit_ke)
+    (analytic). Without the limit spring the joint would sit at q*."""
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    link = b.add_link()
+    b.add_shape_box(link, hx=0.1, hy=0.02, hz=0.02, cfg=newton.ModelBuilder.ShapeConfig(density=1000.0,
+                                                                                         has_shape_collision=False))
+    ke, lke = 100.0, 800.0
+    j = b.add_joint_revolute(parent=-1, child=link, axis=wp.vec3(0.0, 0.0, 1.0), target_ke=ke, target_kd=5.0,
+                             armature=0.01, limit_lower=-1.0, limit_upper=1.0, limit_ke=lke, limit_kd=5.0)
+    b.add_articulation([j])
+    model = b.finalize(device="cpu")
+    solver = SolverChain(model, substeps=10)
+    state, control = model.state(), model.control()
+    control.joint_target_q.assign(np.array([2.5], dtype=np.float32))
+    for _ in range(300):  # 6 s at 50 Hz
+        solver.step(state, state, control, None, 0.02)
+    want = (ke * 2.5 + lke * 1.0) / (ke + lke)
+    assert abs(float(state.joint_q.numpy()[0]) - want) < 1e-3, (state.joint_q.numpy(), want)
+    assert abs(float(state.joint_qd.numpy()[0])) < 1e-3
