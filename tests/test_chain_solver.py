@@ -264,7 +264,8 @@ def test_each_world_falls_under_its_own_gravity(device):
     inputs = random_inputs(rng, model)
     got = kernel_qdd(model, inputs, 0.005)
     starts = model.articulation_start.numpy()
-    world = model.body_world.numpy()[model.joint_child.numpy()[starts[:-1]]]
+    first_child = np.asarray(model.joint_child.numpy())[np.asarray(starts[:-1])]
+    world = np.asarray(model.body_world.numpy())[first_child]
     f64 = {k: v.astype(np.float64) for k, v in inputs.items()}
     params = {k: getattr(model, f"joint_{k}").numpy().astype(np.float64)
               for k in ("target_ke", "target_kd", "limit_lower", "limit_upper", "limit_ke", "limit_kd")}  # fmt: skip
