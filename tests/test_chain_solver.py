@@ -264,8 +264,9 @@ def test_each_world_falls_under_its_own_gravity(device):
     inputs = random_inputs(rng, model)
     got = kernel_qdd(model, inputs, 0.005)
     starts = model.articulation_start.numpy()
-    first_child = np.asarray(model.joint_child.numpy())[np.asarray(starts[:-1])]
-    world = np.asarray(model.body_world.numpy())[first_child]
+    children = model.joint_child.numpy().tolist()
+    worlds_of_bodies = model.body_world.numpy().tolist()
+    world = [worlds_of_bodies[children[int(s)]] for s in starts[:-1]]
     f64 = {k: v.astype(np.float64) for k, v in inputs.items()}
     params = {k: getattr(model, f"joint_{k}").numpy().astype(np.float64)
               for k in ("target_ke", "target_kd", "limit_lower", "limit_upper", "limit_ke", "limit_kd")}  # fmt: skip
@@ -276,7 +277,7 @@ def test_each_world_falls_under_its_own_gravity(device):
         want = ChainReference(model, js.start, js.stop - js.start).qdd(f64["q"][js], f64["qd"][js], tau,
                                                                       g[w].astype(np.float64), diag)
         assert_allclose(got[js], want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
-    assert sorted(set(world.tolist())) == [0, 1, 2]
+    assert sorted(set(world)) == [0, 1, 2]
 
 
 def test_a_target_past_the_limit_settles_where_drive_and_limit_spring_balance():
