@@ -301,3 +301,44 @@ def test_a_target_past_the_limit_settles_where_drive_and_limit_spring_balance():
     want = (ke * 2.5 + lke * 1.0) / (ke + lke)
     assert abs(float(state.joint_q.numpy()[0]) - want) < 1e-3, (state.joint_q.numpy(), want)
     assert abs(float(state.joint_qd.numpy()[0])) < 1e-3
+
+
+def test_the_passive_joint_spring_and_damper_against_an_oscillator():
+    """Newton's joint_stiffness / joint_damping / joint_rest_q (no drive, gravity off) on one box link about its
+    own centre: undamped, the joint swings about rest_q with period 2 pi sqrt((I_zz + armature) / ks) (I_zz of a
+    box, m (a^2 + b^2) / 3 for half-extents a, b); damped, it settles at rest_q."""
+    def one_joint(kv):
+        b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+        link = b.add_link()
+        b.add_shape_box(link, hx=0.1, hy=0.02, hz=0.02,
+                        cfg=newton.ModelBuilder.ShapeConfig(density=1000.0, has_shape_collision=False))
+        j = b.add_joint_revolute(parent=-1, child=link, axis=wp.vec3(0.0, 0.0, 1.0), target_ke=0.0, target_kd=0.0,
+                                 armature=0.001, limit_lower=-10.0, limit_upper=10.0)
+        b.add_articulation([j])
+        model = b.finalize(device="cpu")
+        model.joint_stiffness.assign(np.array([2.0], dtype=np.float32))
+        model.joint_damping.assign(np.array([kv], dtype=np.float32))
+        model.joint_rest_q.assign(np.array([0.5], dtype=np.float32))
+        return model
+
+    model = one_joint(0.0)
+    m = float(model.body_mass.numpy()[0])
+    inertia = m * (0.1**2 + 0.02**2) / 3.0 + 0.001
+    period = 2.0 * math.pi * math.sqrt(inertia / 2.0)
+    solver = SolverChain(model, substeps=8)
+    state, control = model.state(), model.control()
+    dt = 0.02
+    qs = []
+    for _ in range(int(3 * period / dt) + 1):
+        solver.step(state, state, control, None, dt)
+        qs.append(float(state.joint_q.numpy()[0]))
+    x = np.array(qs) - 0.5
+    ups = [i + x[i] / (x[i] - x[i + 1]) for i in range(len(x) - 1) if x[i] < 0 <= x[i + 1]]  # upward crossings
+    got = (ups[-1] - ups[0]) * dt / (len(ups) - 1)
+    assert abs(got / period - 1.0) < 0.01, (got, period)
+    assert 0.45 < -x.min() < 0.55  # it swings about rest_q with the start's amplitude (0.5), not decaying
+    model = one_joint(0.05)
+    solver, state = SolverChain(model, substeps=8), model.state()
+    for _ in range(400):
+        solver.step(state, state, model.control(), None, dt)
+    assert abs(float(state.joint_q.numpy()[0]) - 0.5) < 1e-3
