@@ -14,8 +14,10 @@ import os
 
 
 def summarize(run: str) -> dict:
-    """One run directory -> its record (the fields a table cell needs)."""
-    with open(os.path.join(run, "metrics.json")) as f:
+    """One run directory -> its record (the fields a table cell needs); ``DIR@FILE`` reads DIR/FILE instead of
+    DIR/metrics.json (a copy kept before a --resume overwrote it)."""
+    run, _, name = run.partition("@")
+    with open(os.path.join(run, name or "metrics.json")) as f:
         m = json.load(f)
     with open(os.path.join(run, "config.json")) as f:
         c = json.load(f)
@@ -23,7 +25,7 @@ def summarize(run: str) -> dict:
         spec = json.load(f)
     pre = c["preset"]
     return {
-        "run": os.path.basename(os.path.normpath(run)), "folds": spec["n"], "seed": m["seed"],
+        "run": os.path.basename(os.path.normpath(run)) + (f"@{name}" if name else ""), "folds": spec["n"], "seed": m["seed"],
         "num_envs": pre["num_envs"], "processes": pre.get("processes"), "iterations": m["iterations"],
         "env_steps": m["env_steps"], "reuse": c.get("reuse"), "held_out_success": m["success_rate"],
         "median_final_distance_m": m["median_final_distance_m"], "selected_iteration": m["selected_iteration"],
