@@ -82,35 +82,30 @@ def setup_runtime(device: str) -> str:
 
 # The argparse ``type`` functions below take the flag for their callers' sake but leave it out of the message:
 # argparse already starts it with "argument --flag:".
-def positive_int(flag: str, high: int | None = None) -> Callable[[str], int]:
-    """An argparse ``type`` for an integer >= 1 (and <= ``high`` if given)."""
-    allowed = f"an integer in [1, {high}]" if high is not None else "an integer >= 1"
+def _int_type(low: int, high: int | None) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer in [``low``, ``high``] (no upper bound for None)."""
+    allowed = f"an integer in [{low}, {high}]" if high is not None else f"an integer >= {low}"
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"got {text!r}, allowed: {allowed}") from None
-        if value < 1 or (high is not None and value > high):
+        if value < low or (high is not None and value > high):
             raise argparse.ArgumentTypeError(f"got {value}, allowed: {allowed}")
         return value
 
     return parse
 
 
+def positive_int(flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer >= 1."""
+    return _int_type(1, None)
+
+
 def seed_int(flag: str, high: int = MAX_SEED) -> Callable[[str], int]:
     """An argparse ``type`` for a seed: an integer in [0, ``high``] (what torch and Warp's 32-bit streams take)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"got {text!r}, allowed: an integer in [0, {high}]") from None
-        if not 0 <= value <= high:
-            raise argparse.ArgumentTypeError(f"got {value}, allowed: an integer in [0, {high}]")
-        return value
-
-    return parse
+    return _int_type(0, high)
 
 
 def step_count(flag: str) -> Callable[[str], int]:

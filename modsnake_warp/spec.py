@@ -348,9 +348,8 @@ class SnakeSpec:
     def from_saved(cls, d: dict) -> "SnakeSpec":
         """The snake a saved run trained on (its spec.json, written in full): every field must be there, except
         ``integrator``: runs saved before it existed simulated "midpoint"."""
-        legacy = {"integrator": "midpoint"}
         try:
-            v.require_fields(cls, d, "SnakeSpec", legacy)
+            saved = v.saved_fields(cls, d, "SnakeSpec", {"integrator": "midpoint"})
         except ConfigError as e:
             raise SpecError(str(e)) from None
-        return cls.from_dict({**legacy, **d} if isinstance(d, dict) else d)
+        return cls.from_dict(saved)

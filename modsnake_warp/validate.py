@@ -87,18 +87,21 @@ def from_dict(cls, d: dict, where: str):
     return cls(**d)
 
 
-def require_fields(cls, d, where: str, legacy=()) -> None:
-    """A saved config (a run's spec.json or config.json section) must hold every field of dataclass ``cls``
-    except ``legacy`` (fields added after such files were first written, whose old behaviour the loader fills
-    in): a field left to today's default would judge a policy on a task it was not trained on."""
+def saved_fields(cls, d, where: str, legacy: dict | None = None):
+    """A saved config (a run's spec.json or config.json section) for dataclass ``cls``: it must hold every field
+    except those in ``legacy`` (fields added after such files were first written), which are filled with the value
+    that reproduces the old behaviour; a field left to today's default would judge a policy on a task it was not
+    trained on. Returns the dict to build ``cls`` from (a non-dict as it is: from_dict's error names it)."""
     import dataclasses
 
+    legacy = legacy or {}
     if not isinstance(d, dict):
-        return  # from_dict's one-line error names what the section must be
+        return d
     missing = sorted({f.name for f in dataclasses.fields(cls)} - set(d) - set(legacy))
     if missing:
         raise ConfigError(f"{where}: missing field(s) {missing}, allowed: every field the run was trained with "
                           "(the files 'modsnake train' writes)")
+    return {**legacy, **d}
 
 
 def out_file(flag: str, out, extensions) -> str:

@@ -66,8 +66,9 @@ class PPOTrainer:
 
     ``update_threads``: torch threads during the PPO update alone (collection keeps one). The env is idle while
     the update runs (one process steps its worlds, or ProcessVecEnv's workers wait for the next action), so on
-    a CPU whose other cores nobody else uses the update can take them; where other runs share the cores (compare
-    --jobs, torchrun ranks, two trainings at once) more threads contend and are far slower (measured: 20-50x)."""
+    a CPU the update can take several cores (train.presets.update_threads). Where other runs share the cores
+    (compare --jobs, torchrun ranks, two trainings at once) spinning OpenMP threads contend (measured: 2x slower
+    per update); with OMP_WAIT_POLICY=PASSIVE, which `import modsnake_warp` sets, they do not."""
 
     def __init__(self, env, runner_cfg: dict, log_dir: str | None = None, device: str = "cpu",
                  update_threads: int = 1):

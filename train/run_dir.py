@@ -54,7 +54,7 @@ class RunDir:
             raise ConfigError(f"--resume: {self.path} holds a {saved.get('stage')!r} run, allowed: 'train "
                               f"{saved.get('stage')}' to continue it (or a new --out for a {stage!r} run)")
         if "reuse" in preset and "reuse" in saved.get("preset", {}):
-            self.check_same_reuse(preset["reuse"])
+            self._check_same_reuse(saved, preset["reuse"])
         before = _flat(saved.get("preset", {}))
         after = _flat(preset)
         for key in sorted(set(before) | set(after)):
@@ -79,15 +79,13 @@ class RunDir:
             return []
         return list(read_object(path, "config.json").get("sessions", []))
 
-    def check_same_reuse(self, reuse: dict) -> None:
-        """ConfigError naming --resume if the run here trained layer 2 with other theta settings than ``reuse``
-        (a resumed run would continue, and record, the new ones as if it had always used them)."""
+    def _check_same_reuse(self, config: dict, reuse: dict) -> None:
+        """ConfigError naming --resume if the run here (its config.json, ``config``) trained layer 2 with other theta
+        settings than ``reuse`` (a resumed run would continue, and record, the new ones as if it had always used
+        them)."""
         from modsnake_warp.envs.config import ReuseConfig
 
-        path = os.path.join(self.path, "config.json")
-        if not os.path.isfile(path):
-            return
-        saved = read_object(path, "config.json").get("reuse")
+        saved = config.get("reuse")
         if saved is None:
             return
         before = ReuseConfig.from_saved(saved).to_dict()

@@ -97,9 +97,7 @@ class ReachConfig:
     def from_saved(cls, d: dict) -> "ReachConfig":
         """The task a saved run trained on (its config.json's ``reach``): every field must be there, except the
         moving base's, which runs saved before it existed trained without (base_motion 0)."""
-        legacy = {"base_motion": 0.0, "base_motion_s": 1.0}
-        v.require_fields(cls, d, "ReachConfig", legacy)
-        return cls.from_dict({**legacy, **d} if isinstance(d, dict) else d)
+        return cls.from_dict(v.saved_fields(cls, d, "ReachConfig", {"base_motion": 0.0, "base_motion_s": 1.0}))
 
 
 ANCHORS = tuple(a.name.lower() for a in Anchor)  # ReuseConfig.anchor's names of the kernel's Anchor codes
@@ -191,8 +189,5 @@ class ReuseConfig:
         """The config a saved run trained with (its config.json's ``reuse``, written in full by every run): every
         field must be there, except those runs saved before they existed did without: ``taper`` (they ran with
         taper 0, not today's default) and the plan's settings (they had no planning anchor)."""
-        legacy = {"taper": 0.0, "plan_every": 1, "plan_iterations": 5}
-        v.require_fields(cls, d, "ReuseConfig", legacy)
-        if not isinstance(d, dict):
-            return cls.from_dict(d)  # its one-line error names what the section must be
-        return cls.from_dict({**legacy, **d})
+        return cls.from_dict(v.saved_fields(cls, d, "ReuseConfig", {"taper": 0.0, "plan_every": 1,
+                                                                     "plan_iterations": 5}))

@@ -17,7 +17,7 @@ import numpy as np
 from ..envs.stages import STAGES
 from ..runtime import seed_int, setup_runtime
 from ..spec import SnakeSpec
-from ..validate import MAX_SEED, ConfigError
+from ..validate import MAX_SEED, ConfigError, int_in_range
 
 #: Defaults of ``modsnake export-usd`` (also used by ``modsnake pipeline``).
 DEFAULT_ENVS = 4
@@ -185,8 +185,7 @@ def build_rollout_env(policy_dir: str | None, envs: int, device: str = "cpu", se
 
     _check_envs(envs)
     seed = HELD_OUT_SEED if seed is None else seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-        raise ConfigError(f"--seed: got {seed!r}, allowed: an integer in [0, {MAX_SEED}]")
+    int_in_range("--seed", seed, 0, MAX_SEED)
     changes = _size_changes(folds, joints)
     pol = None
     if policy_dir is not None:
