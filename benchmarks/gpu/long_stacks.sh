@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Issues #29 and #24 on the device machine (one GPU), every run side by side after one warm-up:
+#   bench    the GPU physics of the default (servo) snake: chain solver against Newton's MuJoCo solver at 4k / 16k /
+#            65k worlds (run beside the warm-up's compile, which is CPU work: compare the ratio, not the absolutes);
+#   g6 / g8  layer 2 (the default: ik_local anchor, theta = sub-goal) over $PIPE, the CPU pipeline's fold policy,
+#            on 6 and 8 folds, seeds $SEEDS, $IT_G iterations of $W worlds (does more data per iteration / more
+#            iterations carry 8 folds past the CPU's 75 % at 300 iterations of 1024 worlds?);
+#   lever 1  fold policies from scratch, $IT_L iterations of $W worlds, with absolute actions (a settled fold holds
+#            a constant command) and, as the control, delta actions, seeds $FSEEDS; for each, theta = 0 on 4 and 8
+#            folds (benchmarks/fold_settling.py, validation goals, CPU; taper 0 for absolute folds, whose actions it
+#            would pull to mid-range) and layer 2 on 4 folds ($IT_G4 iterations);
+#   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps.
+# Run in the background:  setsid nohup bash benchmarks/gpu/long_stacks.sh > /tmp/ls.log 2>&1 &
+# and poll with `bash benchmarks/gpu/poll.sh /tmp/ls`. Expects the wheels installed in /tmp/site (compare.sh).
+# A smoke run of the script itself on any device: DEV=cpu BW=64 W=16 IT_G=2 IT_L=2 IT_G4=2 B36=2000 EV36=1000 EPISODES=8
+set -u
+REPO=$(cd "$(dirname "$0")/../.." && pwd)
+R=${R:-/tmp/ls}
+DEV=${DEV:-cuda:0}
+W=${W:-4096}; IT_G=${IT_G:-300}; IT_L=${IT_L:-200}; IT_G4=${IT_G4:-150}; EPISODES=${EPISODES:-300}
+SEEDS=${SEEDS:-0 1 2}; BW=${BW:-4096 16384 65536}; FSEEDS=${FSEEDS:-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
+PIPE=${PIPE:-$REPO/runs/pipe_local}
+mkdir -p "$R"
+R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
+: > "$R/status"
+export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
+cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
+M="python3 -m modsnake_warp.cli"
+job() {  # job NAME LIMIT CMD...: its log and exit code under $R
+  local name=$1 limit=$2; shift 2
+  echo "== $name start $(date +%T)" >> "$R/status"
+  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
+}
+warm() {  # every CUDA module the runs share, compiled once before they start side by side
+  job warm_local 900 $M train local --device "$DEV" --num-envs 64 --iterations 1 --set eval_episodes=64 --out "$R/warm_l" &&
+    job warm_global 900 $M train global --local "$R/warm_l" --device "$DEV" --num-envs 64 --iterations 1 \
+      --set eval_episodes=64 --set spec.n=4 --out "$R/warm_g" &&
+    job warm_flat 900 $M train flat --device "$DEV" --num-envs 64 --iterations 1 --set eval_episodes=64 --out "$R/warm_f"
+}
+fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then theta = 0 on 4 / 8 folds and layer 2 on 4
+  local name=$1 seed=$2 taper=$3; shift 3
+  job "$name" 1500 $M train local --device "$DEV" --num-envs "$W" --iterations "$IT_L" --set eval_every=25 \
+    --seed "$seed" "$@" --out "$R/$name"
+  [ -f "$R/$name/policy.pt" ] || return
+  for n in 4 8; do
+    job "t0_${name}_n$n" 900 python3 "$REPO/benchmarks/fold_settling.py" --local "$R/$name" --folds $n \
+      --episodes "$EPISODES" --goals validation --anchor ik_local --taper "$taper" &
+  done
+  job "g4_$name" 1500 $M train global --local "$R/$name" --device "$DEV" --num-envs "$W" --iterations "$IT_G4" \
+    --set eval_every=25 --set spec.n=4 --set reuse.taper="$taper" --out "$R/g4_$name"
+  wait
+}
+warm &
+# shellcheck disable=SC2086
+job bench 900 $M bench --device "$DEV" --worlds $BW --envs sim --solvers chain mujoco --seconds 2 \
+  --out "$R/bench_gpu.json"
+wait
+for n in 6 8; do
+  for s in $SEEDS; do
+    job "g${n}_s$s" 1800 $M train global --local "$PIPE" --device "$DEV" --num-envs "$W" --iterations "$IT_G" \
+      --seed "$s" --set eval_every=25 --set spec.n=$n --out "$R/g${n}_s$s" &
+  done
+done
+for s in $FSEEDS; do
+  fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
+  fold "delta_s$s" "$s" 0.2 &
+done
+job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
+  --num-envs "$W" --out "$R/flat36" &
+wait
+echo "== all done $(date +%T)" >> "$R/status"
