@@ -197,6 +197,7 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
             progress: Progress) -> _Session:
     """The envs and the trainer; then (rank 0) the run directory, created only now that every check passed,
     with the resumed checkpoint, the frozen local policy's copy and config.json (its sessions)."""
+    from .fold_shared import resolve_models
     from .ppo import PPOTrainer
 
     main = rank == 0
@@ -207,7 +208,9 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                    processes=preset["processes"])
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
                         held_out=True) if main else None
-    trainer = PPOTrainer(env, preset["runner"], log_dir=run.tensorboard if main else None, device=device,
+    runner = resolve_models(preset["runner"], stage, spec.k,
+                            ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k) if "reuse" in config else 0)
+    trainer = PPOTrainer(env, runner, log_dir=run.tensorboard if main else None, device=device,
                          update_threads=update_threads(preset, device))
     trainer.session_start = t_start
     if main:

@@ -89,7 +89,7 @@ def update_threads(preset: dict, device: str) -> int:
 
 
 def _check_model(where: str, model: dict, actor: bool) -> None:
-    one_of(f"{where}.class_name", model["class_name"], ("MLPModel",))
+    one_of(f"{where}.class_name", model["class_name"], ("MLPModel", "FoldSharedMLPModel"))
     dims = model["hidden_dims"]
     if not isinstance(dims, list) or not dims or any(isinstance(h, bool) or not isinstance(h, int)
                                                      or not 1 <= h <= 8192 for h in dims):

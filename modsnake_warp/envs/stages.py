@@ -127,6 +127,13 @@ def random_local_policy(spec: SnakeSpec, device: str) -> RandomLocal:
                        reach=ReachConfig.from_dict(preset["reach"]))
 
 
+def _any_n(pol) -> bool:
+    """A layer-2 policy whose one network serves every fold (train/fold_shared.py) runs on any n."""
+    from ..train.fold_shared import is_fold_shared
+
+    return pol.stage == "global" and is_fold_shared(pol.config)
+
+
 def policy_env(pol, spec: SnakeSpec, num_envs: int, device: str, seed: int, n_flag: str | None = None):
     """The env a trained policy directory ``pol`` runs in on ``spec``: its stage's task without training
     curricula, after checking that the snake fits the policy (``n_flag`` names the CLI flag that set n, if
@@ -135,9 +142,10 @@ def policy_env(pol, spec: SnakeSpec, num_envs: int, device: str, seed: int, n_fl
 
     pol.check_fold_matches(spec)
     entry = get_stage(pol.stage)
-    if not entry.fold_only and spec.n != pol.spec.n:
+    if not entry.fold_only and spec.n != pol.spec.n and not _any_n(pol):
         prefix = f"{n_flag}: got {spec.n} -> " if n_flag else ""
         raise ConfigError(f"{prefix}policy {pol.path}: SnakeSpec.n is {spec.n} here but the policy was trained for "
-                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n)")
+                          f"n={pol.spec.n}; allowed: {pol.spec.n} (train a policy per n, or a layer-2 one with "
+                          "runner.actor.class_name=FoldSharedMLPModel, which runs on any n)")
     local = load_policy_dir(os.path.join(pol.path, "local"), device) if entry.needs_local else None
     return build_env(pol.stage, spec, pol.config, num_envs, device, seed, local, held_out=True)
