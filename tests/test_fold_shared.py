@@ -115,3 +115,30 @@ def test_only_layer_2_may_name_it(tmp_path, capsys):
     assert not os.path.exists(tmp_path / "l")
     assert main(["train", "global", "--out", str(tmp_path / "g"), "--set", "runner.actor.class_name=Transformer"]) == 2
     assert "preset.runner.actor.class_name" in capsys.readouterr().err
+
+
+def test_fine_tuned_on_three_folds_from_two(tiny_local_dir, tmp_path, capsys):
+    src, dst = str(tmp_path / "two"), str(tmp_path / "three")
+    assert main(["train", "global", "--local", tiny_local_dir, "--out", src, *TINY, *SHARED]) == 0
+    slow = ["--set", "runner.algorithm.learning_rate=1e-12", "--iterations", "1"]  # the start, barely trained
+    assert main(["train", "global", "--local", tiny_local_dir, "--out", dst, *TINY, *SHARED, *slow,
+                 "--set", "spec.n=3", "--set", f"init_from={src}"]) == 0
+    a, b = (torch.jit.load(os.path.join(d, "policy.pt")) for d in (src, dst))
+    wa, wb = ({k: v for k, v in m.state_dict().items() if k.startswith("mlp.")} for m in (a, b))
+    assert wa.keys() == wb.keys() and len(wa) >= 4
+    for key in wa:
+        assert_allclose(wb[key].numpy(), wa[key].numpy(), atol=1e-6, err_msg=key)
+    ck_a = torch.load(os.path.join(src, "model.pt"), weights_only=False)["actor_state_dict"]
+    ck_b = torch.load(os.path.join(dst, "model.pt"), weights_only=False)["actor_state_dict"]
+    std_a, std_b = ck_a["distribution.std_param"], ck_b["distribution.std_param"]
+    assert std_a.shape == (2 * 3,) and std_b.shape == (3 * 3,)
+    assert_allclose(std_b.numpy(), std_a.reshape(2, 3).mean(0).repeat(3).numpy(), atol=1e-6)
+    capsys.readouterr()
+    # An MLP run cannot start from it, nor can anything start from a fold policy.
+    assert main(["train", "global", "--local", tiny_local_dir, "--out", str(tmp_path / "x"), *TINY,
+                 "--set", f"init_from={src}"]) == 2
+    assert "preset.init_from: needs runner.actor.class_name" in capsys.readouterr().err
+    assert main(["train", "global", "--local", tiny_local_dir, "--out", str(tmp_path / "y"), *TINY, *SHARED,
+                 "--set", f"init_from={tiny_local_dir}"]) == 2
+    assert "holds a 'local' policy of another network" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "x") and not os.path.exists(tmp_path / "y")

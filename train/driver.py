@@ -126,6 +126,8 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
                 raise ConfigError(f"--local: {local_dir} holds a {local.stage!r} policy, allowed: a 'local' one")
             local.check_fold_matches(spec)
         config["reuse"] = preset["reuse"]
+        if preset.get("init_from") is not None:
+            _init_checkpoint(preset, spec)
     run = RunDir(out)
     if resume:
         run.check_resume(stage, preset, local_dir if entry.needs_local else None)
@@ -193,11 +195,21 @@ class _Session:
     best: list  # [success rate, iteration] of the weights in model_best.pt (this run's own)
 
 
+def _init_checkpoint(preset: dict, spec: SnakeSpec) -> str:
+    """The checkpoint ``preset.init_from`` names, checked (train/fold_shared.check_init_from)."""
+    from .fold_shared import check_init_from
+
+    path = preset["init_from"]
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"preset.init_from: got {path!r}, allowed: null or a 'train global' run directory")
+    return check_init_from(path, preset["runner"], spec.k, ReuseConfig.from_dict(preset["reuse"]).theta_per_fold(spec.k))
+
+
 def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool, local_dir: str | None,
             progress: Progress) -> _Session:
     """The envs and the trainer; then (rank 0) the run directory, created only now that every check passed,
     with the resumed checkpoint, the frozen local policy's copy and config.json (its sessions)."""
-    from .fold_shared import resolve_models
+    from .fold_shared import init_from, resolve_models
     from .ppo import PPOTrainer
 
     main = rank == 0
@@ -213,6 +225,8 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
     trainer = PPOTrainer(env, runner, log_dir=run.tensorboard if main else None, device=device,
                          update_threads=update_threads(preset, device))
     trainer.session_start = t_start
+    if preset.get("init_from") is not None and not resume:
+        init_from(trainer, _init_checkpoint(preset, spec), spec.n, ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k))
     if main:
         run.create()  # only now: every configuration error above left nothing behind
     best = [-1.0, None]

@@ -203,3 +203,45 @@ def is_fold_shared(config: dict) -> bool:
         return config["preset"]["runner"]["actor"]["class_name"] == NAME
     except (KeyError, TypeError):
         return False
+
+
+def check_init_from(path: str, runner: dict, k: int, theta_per_fold: int) -> str:
+    """The checkpoint ``preset.init_from`` names (a fold-shared layer-2 run: its model_best.pt, else model.pt),
+    checked against this run: both models fold-shared, the same k and theta size; ConfigError otherwise."""
+    import os
+
+    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.validate import ConfigError
+
+    where = "preset.init_from"
+    if any(runner[key]["class_name"] != NAME for key in ("actor", "critic")):
+        raise ConfigError(f"{where}: needs runner.actor.class_name and runner.critic.class_name {NAME} (its weights "
+                          "then fit any n); allowed: null with MLPModel")
+    pol = load_policy_dir(path, flag=where)
+    if pol.stage != "global" or not is_fold_shared(pol.config):
+        raise ConfigError(f"{where}: {path} holds a {pol.stage!r} policy of another network, allowed: a 'train "
+                          f"global' run with {NAME}")
+    from modsnake_warp.envs.config import ReuseConfig
+
+    theirs = ReuseConfig.from_saved(pol.config["reuse"]).theta_per_fold(pol.spec.k)
+    if (pol.spec.k, theirs) != (k, theta_per_fold):
+        raise ConfigError(f"{where}: {path} has k={pol.spec.k} and {theirs} theta per fold, this run k={k} and "
+                          f"{theta_per_fold}; allowed: the same fold and reuse.theta")
+    for name in ("model_best.pt", "model.pt"):
+        if os.path.isfile(os.path.join(path, name)):
+            return os.path.join(path, name)
+    raise ConfigError(f"{where}: {path} has no model.pt, allowed: a run directory with its checkpoint")
+
+
+def init_from(trainer, checkpoint: str, n: int, theta_per_fold: int) -> None:
+    """Start ``trainer``'s actor and critic from a fold-shared checkpoint of any n (fine-tuning a policy trained on
+    fewer folds): the networks and normalizers as they are; the action std, one per theta column, becomes the
+    checkpoint's per-fold mean on each of this run's n folds. The optimizer starts afresh."""
+    ck = torch.load(checkpoint, map_location=str(trainer.env.device), weights_only=False)
+    actor = dict(ck["actor_state_dict"])
+    for key in ("distribution.std_param", "distribution.log_std_param"):
+        if key in actor:
+            per_fold = actor[key].reshape(-1, theta_per_fold).mean(dim=0)
+            actor[key] = per_fold.repeat(n)
+    trainer.alg.get_policy().load_state_dict(actor)
+    trainer.alg.critic.load_state_dict(ck["critic_state_dict"])

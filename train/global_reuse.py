@@ -14,6 +14,9 @@ PRESET = {
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    # A fold-shared layer-2 run (runner.actor/critic.class_name FoldSharedMLPModel) to start from, of any n (e.g.
+    # trained on 4 folds, fine-tuned on 8): its networks, normalizers and per-fold action std; None = from scratch.
+    "init_from": None,
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
     "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
