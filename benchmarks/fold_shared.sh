@@ -5,7 +5,7 @@
 #   s4      trained on 4 folds ($IT iterations), then run zero-shot on 6 and 8 folds (validation and held-out goals);
 #   s8ft    fine-tuned on 8 folds from s4 (preset.init_from) for $IT iterations;
 #   s8      trained on 8 folds from scratch for $IT iterations (sharing without the transfer).
-# Compare with docs/benchmarks.md §17's MLP runs (the same fold and preset: 4 folds 95.2 %, 8 folds 54.2 % at 150
+# Compare with docs/lab/layer2.md §17's MLP runs (the same fold and preset: 4 folds 95.2 %, 8 folds 54.2 % at 150
 # iterations, mean of 3 seeds). Resumable: a finished run (its metrics.json) or evaluation (its JSON) is skipped.
 #   bash benchmarks/fold_shared.sh            (R: output directory, default runs/fold_shared; SEED: default 0)
 set -u

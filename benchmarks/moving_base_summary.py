@@ -1,4 +1,4 @@
-"""Summarise the moving-base campaign (benchmarks/gpu/moving_base.sh, docs/benchmarks.md §16) into one JSON and a
+"""Summarise the moving-base campaign (benchmarks/gpu/moving_base.sh, docs/lab/layer2.md §16) into one JSON and a
 markdown table: per fold policy its one-fold held-out success, theta = 0 on 3 / 4 / 6 folds (validation goals)
 and layer 2's held-out success on 2 / 3 / 4 / 6 folds.
 

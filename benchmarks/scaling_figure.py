@@ -91,7 +91,7 @@ def plot(path: str, rows: list[dict]) -> None:
     axes[0].plot([], [], "^", mfc="none", color="k", label="never reached: drawn at the run's budget")
     axes[0].set_ylabel("environment control steps")
     axes[0].legend(fontsize=8)
-    fig.suptitle("servo snake, one seed per point, 4096 worlds on one H200 (docs/benchmarks.md §12)", fontsize=10)
+    fig.suptitle("servo snake, one seed per point, 4096 worlds on one H200 (docs/lab/layer2.md §12)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

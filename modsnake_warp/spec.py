@@ -181,7 +181,7 @@ class SnakeSpec:
     def resolved_solver(self, device: str) -> str:
         """The solver actually used on ``device``: "auto" is the chain solver on every device (measured: 6x
         Newton's Featherstone on this CPU, 12x Newton's MuJoCo on an H100, and closer to a fine-step reference
-        than either; docs/benchmarks.md §9-10)."""
+        than either; docs/lab/physics.md §9, docs/lab/time.md §10)."""
         if self.solver != "auto":
             return self.solver
         return "chain"

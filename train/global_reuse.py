@@ -9,7 +9,7 @@ PRESET = {
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
     "update_threads": "auto",  # torch threads of the PPO update on a CPU ("auto": the usable cores, at most 4)
     "iterations": 150,  # PPO iterations (ik_local + sub-goal, 2 folds, validation: 93.1 % at 25, 93.5 % at 125 of 150;
-    #                     the elbow anchor needed 300 for 93.0 %: docs/benchmarks.md §17)
+    #                     the elbow anchor needed 300 for 93.0 %: docs/lab/layer2.md §17)
     "seed": 0,
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)

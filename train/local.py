@@ -16,6 +16,6 @@ PRESET = {
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.
     "reach": {"init_q_scale": 0.5, "near_goal_fraction": 0.3},
     # Measured on the servo fold (H200, 4096 worlds, validation goals): [256, 256, 128] 99.3 % after 200
-    # iterations against 97.6 % for [128, 128] (docs/benchmarks.md §12).
+    # iterations against 97.6 % for [128, 128] (docs/lab/layer2.md §12).
     "runner": ppo_runner(num_steps_per_env=24, hidden_dims=[256, 256, 128], init_std=0.5),  # rsl-rl OnPolicyRunner
 }

@@ -12,7 +12,7 @@
 # Measured on an H100 host (16 cores): 4 layer-2 runs of 4096 worlds side by side ran 142k steps/s each; 21
 # compare processes of the CPU presets' 1024 worlds ran 8k each (CPU-bound launches): about 12 processes at once.
 # This script as it stands (16 processes of 4096 worlds): 37-47k steps/s each, ~670k/s in all, 17 minutes after a
-# 1-minute warm-up (docs/benchmarks.md §15, docs/gpu/compare_h100_s5/).
+# 1-minute warm-up (docs/lab/comparison.md §15, docs/gpu/compare_h100_s5/).
 set -u
 REPO=$(cd "$(dirname "$0")/../.." && pwd)
 R=${R:-/tmp/cmp}

@@ -110,7 +110,7 @@ class ReuseConfig:
 
     theta: str = "subgoal"  # per fold: sub-goal, + gain on the local action, + residual on it. Sub-goal alone
     #                         over the ik_local anchor: 3 numbers per fold, half flat PPO's action (validation,
-    #                         CPU, 150 it: 93.5 / 96.3 % on 2 / 4 folds; docs/benchmarks.md §17)
+    #                         CPU, 150 it: 93.5 / 96.3 % on 2 / 4 folds; docs/lab/layer2.md §17)
     anchor: str = "ik_local"  # sub-goal = anchor + offset; "ik_local" (default): fold i's tip of a damped-least-
     #                      squares plan of the whole chain, in fold i's planned base frame, re-planned from the
     #                      measured angles every plan_every control steps, the last fold the goal itself (theta = 0
@@ -136,7 +136,7 @@ class ReuseConfig:
     taper: float = 0.2  # each fold's local action is scaled by min(1, d / taper), d its tip to its sub-goal; 0 =
     #                     off. The frozen fold policy twitches near its goal, and stacked folds drive each other
     #                     on through it: theta = 0 on 2/3/4 servo folds 90/33/9 % without, 98/93/72 % at 0.2 m
-    #                     (validation goals, docs/benchmarks.md §13) [m]
+    #                     (validation goals, docs/lab/layer2.md §13) [m]
 
     def __post_init__(self):
         v.one_of("ReuseConfig.theta", self.theta, THETA_MODES)
