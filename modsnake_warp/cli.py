@@ -247,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--seeds", type=seed_int("--seeds", MAX_SEED // 1000), nargs="+", default=None, help="training seeds (default 0 1 2)")
     cp.add_argument("--methods", nargs="+", default=None,
                     help="any of reuse, reuse:N (N layer-1 iterations), reuse_pretrained (layer 2 over --local), "
-                         "flat, a3c, skrl_ppo (skrl's PPO on the flat task; the ecosystem extra), ik (the textbook controller: resolved-rate IK, no learning, one held-out evaluation "
+                         "flat, a3c, skrl_ppo (skrl's PPO on the flat task; the ecosystem extra), mappo / ippo (skrl's multi-agent PPO, "
+                         "one shared-parameter agent per fold, acting on its joints; the ecosystem extra), ik (the textbook controller: resolved-rate IK, no learning, one held-out evaluation "
                          "per seed, all alike) "
                          "(default reuse flat a3c, plus reuse_pretrained with --local)")
     cp.add_argument("--folds", type=positive_int("--folds"), default=None,

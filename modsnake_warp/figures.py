@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 COLORS = {"reuse": "tab:blue", "reuse_pretrained": "tab:purple", "flat": "tab:orange", "a3c": "tab:green",
-          "ik": "0.35"}
+          "ik": "0.35", "skrl_ppo": "tab:brown", "mappo": "tab:red", "ippo": "tab:pink"}
 LABELS = {"reuse": "policy reuse (layer 1 counted)", "reuse_pretrained": "policy reuse, trained fold policy (layer 2 only)",
-          "flat": "flat PPO (DPPO)", "a3c": "A3C", "ik": "resolved-rate IK (textbook controller, no learning)"}
+          "flat": "flat PPO (DPPO)", "a3c": "A3C", "ik": "resolved-rate IK (textbook controller, no learning)",
+          "skrl_ppo": "skrl PPO (flat)", "mappo": "skrl MAPPO, one agent per fold", "ippo": "skrl IPPO, one agent per fold"}
 #: Bins of the reward trend: per-iteration rewards swing with the phase of the (synchronised) episodes.
 REWARD_BINS = 50
 

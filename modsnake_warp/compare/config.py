@@ -16,7 +16,7 @@ DEFAULT_METHODS = tuple(e.compare_method for e in STAGES.values() if e.compare_m
 
 #: Every method `compare` knows: those, reuse_pretrained (layer 2 alone over a trained local policy) and ik (the
 #: textbook controller: no learning, zero env steps); ``reuse:N`` is the reuse method with N layer-1 iterations.
-METHODS = (*DEFAULT_METHODS, "reuse_pretrained", "ik", "skrl_ppo")
+METHODS = (*DEFAULT_METHODS, "reuse_pretrained", "ik", "skrl_ppo", "mappo", "ippo")
 
 
 #: The success rate whose first crossing the comparison reports (and a lower one beside it).

@@ -208,29 +208,40 @@ def _run_ik(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
             "train_wall_s": 0.0, "eval_wall_s": round(time.time() - t0, 1)}
 
 
-def _run_skrl_ppo(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
-    """skrl's PPO on the flat task (train/skrl_ppo.py) under the budget, with the flat preset's settings."""
-    try:
-        import skrl  # noqa: F401  (the ecosystem extra)
+def _skrl_runner(method: str):
+    """A compare runner of an skrl method on the flat task under the budget, with the flat preset's settings:
+    skrl_ppo (train/skrl_ppo.py), mappo / ippo (train/skrl_mappo.py: one shared-parameter agent per fold)."""
+    label = {"skrl_ppo": "skrl PPO", "mappo": "skrl MAPPO", "ippo": "skrl IPPO"}[method]
 
-        from ..curves import Curve
-        from ..train.skrl_ppo import train_skrl_ppo
-    except ImportError:
-        raise ConfigError("--methods skrl_ppo: needs skrl and gymnasium, allowed: pip install -e '.[ecosystem]'") \
-            from None
-    from ..train.presets import load_preset
+    def run(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
+        try:
+            import skrl  # noqa: F401  (the ecosystem extra)
 
-    overrides = _local_overrides(cfg)
-    preset = load_preset("flat")
-    num_envs = overrides.get("num_envs", preset["num_envs"])
-    per = num_envs * preset["runner"]["num_steps_per_env"]
-    its = iterations_within(cfg.budget, per, "skrl PPO")
-    curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="skrl PPO")
-    say(f"[compare] skrl_ppo seed {seed}: {its} updates of {num_envs} worlds -> {out}")
-    m = train_skrl_ppo("flat", out, num_envs=num_envs, env_steps=its * per, seed=seed, device=device,
-                       spec={"n": cfg.folds}, eval_episodes=cfg.eval_episodes, quiet=True, curve=curve)
-    return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
-            "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
+            from ..curves import Curve
+            from ..train.skrl_mappo import train_skrl_mappo
+            from ..train.skrl_ppo import train_skrl_ppo
+        except ImportError:
+            raise ConfigError(f"--methods {method}: needs skrl and gymnasium, allowed: pip install -e "
+                              "'.[ecosystem]'") from None
+        from ..train.presets import load_preset
+
+        overrides = _local_overrides(cfg)
+        preset = load_preset("flat")
+        num_envs = overrides.get("num_envs", preset["num_envs"])
+        per = num_envs * preset["runner"]["num_steps_per_env"]
+        its = iterations_within(cfg.budget, per, label)
+        curve = Curve(cfg.eval_every, cfg.eval_episodes, phase=label)
+        say(f"[compare] {method} seed {seed}: {its} updates of {num_envs} worlds -> {out}")
+        common = {"num_envs": num_envs, "env_steps": its * per, "seed": seed, "device": device,
+                  "spec": {"n": cfg.folds}, "eval_episodes": cfg.eval_episodes, "quiet": True, "curve": curve}
+        if method == "skrl_ppo":
+            m = train_skrl_ppo("flat", out, **common)
+        else:
+            m = train_skrl_mappo(out, algorithm=method, **common)
+        return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
+                "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
+
+    return run
 
 
 def _runner_of(stage: Stage):
@@ -244,4 +255,5 @@ def _runner_of(stage: Stage):
 #: Method name -> ``runner(out, cfg, seed, device, say) -> curve dict``; reuse_pretrained is the reuse method's
 #: layer 2 alone (its stage is the same as reuse's last one).
 RUNNERS = {**{e.compare_method: _runner_of(e) for e in STAGES.values() if e.compare_method},
-           "reuse_pretrained": _run_reuse_pretrained, "ik": _run_ik, "skrl_ppo": _run_skrl_ppo}
+           "reuse_pretrained": _run_reuse_pretrained, "ik": _run_ik,
+           **{m: _skrl_runner(m) for m in ("skrl_ppo", "mappo", "ippo")}}
