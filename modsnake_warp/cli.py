@@ -173,13 +173,8 @@ class _Version(argparse.Action):
         parser.exit()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
-    p.add_argument("--version", action=_Version, nargs=0, help="print the version (and the key libraries') and exit")
-    p.add_argument("--verbose", action="store_true",
-                   help="show the libraries' routine notices (Warp's missing-CUDA-driver line, rsl-rl's git diff)")
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _add_pipeline_command(sub) -> None:
+    """`modsnake pipeline`: the main job."""
     pipe = sub.add_parser("pipeline", help="train layer 1 (and later layer 2), evaluate, report the success rate",
                           description="The main job: train layer 1 (one fold policy), then layer 2 (theta over the "
                                       "frozen fold on --folds folds), report the stack's success on 1000 held-out "
@@ -195,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     pipe.add_argument("--force", action="store_true", help="replace the policies a finished pipeline left in OUT")
     pipe.set_defaults(func=cmd_pipeline)
 
+
+def _add_train_commands(sub) -> None:
+    """`modsnake train STAGE`: one parser per stage, each showing only its flags."""
     tr = sub.add_parser("train", help="train one stage from its preset",
                         description="; ".join(f"{s.name} = {s.help}" for s in STAGES.values()))
     stages = tr.add_subparsers(dest="stage", required=True, metavar="STAGE")
@@ -219,6 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
         st.add_argument("--set", action="append", metavar="KEY=VALUE", help=f"override a preset key, e.g. {example}")
         st.set_defaults(func=cmd_train)
 
+
+def _add_eval_command(sub) -> None:
+    """`modsnake eval`: a policy directory on held-out goals."""
     ev = sub.add_parser("eval", help="evaluate a trained policy on held-out goals",
                         description="Evaluate a trained policy directory on held-out goals (one episode each, "
                                     "deterministic actions): success rate and final distances.")
@@ -233,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "spec.substeps=20; fields that change the folds or their dynamics are refused")
     ev.set_defaults(func=cmd_eval)
 
+
+def _add_compare_command(sub) -> None:
+    """`modsnake compare`: the methods under one budget, over seeds."""
     cp = sub.add_parser("compare", help="reuse vs flat PPO vs A3C under one env-step budget, over seeds: "
                                         "CSV, steps-to-90%% table and two figures",
                         description="Reuse vs flat PPO vs A3C (and the IK controller) under one env-step budget, over "
@@ -272,9 +276,16 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--only", default=None, help=argparse.SUPPRESS)  # METHOD:SEED, one child run
     cp.set_defaults(func=cmd_compare)
 
-    add_usd_commands(sub)
-    add_render_command(sub)
-    add_bench_command(sub)
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="modsnake", description="Modular policy reuse for a serpentine arm (Warp + Newton).")
+    p.add_argument("--version", action=_Version, nargs=0, help="print the version (and the key libraries') and exit")
+    p.add_argument("--verbose", action="store_true",
+                   help="show the libraries' routine notices (Warp's missing-CUDA-driver line, rsl-rl's git diff)")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_add_pipeline_command, _add_train_commands, _add_eval_command, _add_compare_command,
+                add_usd_commands, add_render_command, add_bench_command):
+        add(sub)
     return p
 
 
