@@ -103,7 +103,7 @@ def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | No
     ax.set_xlim(0, cfg.budget)
     res = "" if resolution is None else f", step resolution {resolution / 1e6:.3g}M"
     _finish(plt, fig, ax, path, f"{getattr(cfg, 'folds', 2)} folds: {cfg.eval_episodes} held-out goals, "
-            f"{len(cfg.seeds)} seeds (band: min-max)\nevaluated every {cfg.eval_every / 1e6:.3g}M steps{res}",
+            f"{len(cfg.seeds)} seed{'s' if len(cfg.seeds) != 1 else ''} (band: min-max)\nevaluated every {cfg.eval_every / 1e6:.3g}M steps{res}",
             "success rate [%]")
 
 
