@@ -19,9 +19,10 @@ def test_every_dispatch_lists_the_stages_of_the_table():
     for name, entry in STAGES.items():
         assert load_preset(name) == entry.preset and load_preset(name) is not entry.preset  # a copy
     # compare's methods are the table's, plus reuse_pretrained (the reuse method's last stage alone), ik (the
-    # textbook controller, no stage: nothing is trained) and skrl_ppo (skrl's PPO on the flat stage's task).
+    # textbook controller, no stage: nothing is trained), skrl_ppo (skrl's PPO on the flat stage's task) and
+    # mappo / ippo (skrl's multi-agent PPO on it, one agent per fold).
     assert DEFAULT_METHODS == ("reuse", "flat", "a3c")
-    assert METHODS == (*DEFAULT_METHODS, "reuse_pretrained", "ik", "skrl_ppo")
+    assert METHODS == (*DEFAULT_METHODS, "reuse_pretrained", "ik", "skrl_ppo", "mappo", "ippo")
     assert set(RUNNERS) == set(METHODS)
     assert ROLLOUT_ENVS == ("local", "global", "flat")
     assert STAGE_OF == {"local": "local", "reuse": "global", "flat": "flat"}
