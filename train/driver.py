@@ -87,6 +87,7 @@ class StagePlan:
     config: dict  # what config.json will hold
     local: PolicyDir | None  # the frozen local policy (layer 2), None for the others or before layer 1 exists
     run: RunDir
+    init_checkpoint: str | None = None  # the checkpoint preset.init_from names, checked (layer 2 only)
 
 
 def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
@@ -116,7 +117,7 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     spec = stage_spec(stage, preset)
     reach = ReachConfig.from_dict(preset["reach"])
     config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
-    local = None
+    local, init_checkpoint = None, None
     if entry.needs_local:
         if not local_pending:
             if local_dir is None:
@@ -127,7 +128,7 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
             local.check_fold_matches(spec)
         config["reuse"] = preset["reuse"]
         if preset.get("init_from") is not None:
-            _init_checkpoint(preset, spec)
+            init_checkpoint = _init_checkpoint(preset, spec)
     run = RunDir(out)
     if resume:
         run.check_resume(stage, preset, local_dir if entry.needs_local else None)
@@ -137,7 +138,7 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     check_run_fits(device=device, worlds=preset["num_envs"], links=links, obs_dim=obs_dim, act_dim=act_dim,
                    steps=preset["runner"]["num_steps_per_env"], eval_worlds=preset["eval_episodes"] if main else 0)
     return StagePlan(stage=stage, entry=entry, preset=preset, spec=spec, reach=reach, config=config, local=local,
-                     run=run)
+                     run=run, init_checkpoint=init_checkpoint)
 
 
 def train_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | None = None, seed=None,
@@ -225,8 +226,8 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
     trainer = PPOTrainer(env, runner, log_dir=run.tensorboard if main else None, device=device,
                          update_threads=update_threads(preset, device))
     trainer.session_start = t_start
-    if preset.get("init_from") is not None and not resume:
-        init_from(trainer, _init_checkpoint(preset, spec), spec.n, ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k))
+    if plan.init_checkpoint is not None and not resume:
+        init_from(trainer, plan.init_checkpoint, spec.n, ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k))
     if main:
         run.create()  # only now: every configuration error above left nothing behind
     best = [-1.0, None]
