@@ -15,17 +15,15 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import os
 import time
 
 import torch
-import torch.nn as nn
 
 from modsnake_warp.validate import ConfigError
 
 from .fold_shared import fold_feature_dim, fold_features
-from .skrl_ppo import _mlp
+from .skrl_ppo import _models
 
 #: The multi-agent algorithms of skrl this baseline runs.
 ALGORITHMS = ("mappo", "ippo")
@@ -120,37 +118,6 @@ def _fold_agents_env(env):
     return FoldAgents()
 
 
-def _shared_models(obs_space, state_space, act_space, device, hidden, init_std: float, central: bool):
-    """One Gaussian policy on an agent's row and one value model (on the whole row if ``central``)."""
-    from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
-
-    n_obs, n_act = obs_space.shape[0], act_space.shape[0]
-    n_val = state_space.shape[0] if central else n_obs
-    key = "states" if central else "observations"
-
-    class Policy(GaussianMixin, Model):
-        def __init__(self):
-            Model.__init__(self, observation_space=obs_space, action_space=act_space, device=device)
-            GaussianMixin.__init__(self, clip_actions=False, clip_log_std=True, min_log_std=-20.0, max_log_std=2.0)
-            self.net = _mlp(n_obs, hidden, n_act)
-            self.log_std_parameter = nn.Parameter(torch.full((n_act,), math.log(init_std)))
-
-        def compute(self, inputs, role=""):
-            return self.net(inputs["observations"]), {"log_std": self.log_std_parameter}
-
-    class Value(DeterministicMixin, Model):
-        def __init__(self):
-            Model.__init__(self, observation_space=obs_space, state_space=state_space, action_space=act_space,
-                           device=device)
-            DeterministicMixin.__init__(self, clip_actions=False)
-            self.net = _mlp(n_val, hidden, 1)
-
-        def compute(self, inputs, role=""):
-            return self.net(inputs[key]), {}
-
-    return Policy().to(device), Value().to(device)
-
-
 def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None = None, env_steps: int = 1_000_000,
                      seed: int = 0, device: str = "cpu", spec: dict | None = None, reach: dict | None = None,
                      eval_episodes: int = 1000, quiet: bool = False, curve=None) -> dict:
@@ -197,8 +164,9 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
     obs_space, act_space = env.observation_spaces[any_agent], env.action_spaces[any_agent]
     state_space = env.state_spaces[any_agent]
     actor = runner["actor"]
-    policy, value = _shared_models(obs_space, state_space, act_space, env.device, actor["hidden_dims"],
-                                   actor["distribution_cfg"]["init_std"], central=algorithm == "mappo")
+    # one policy and one value object for every agent: the shared parameters
+    policy, value = _models(obs_space, act_space, env.device, actor["hidden_dims"],
+                            actor["distribution_cfg"]["init_std"], value_space=state_space if algorithm == "mappo" else None)
     adaptive = alg["schedule"] == "adaptive"
 
     def per_agent(kwargs: dict) -> dict:

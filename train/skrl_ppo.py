@@ -31,11 +31,14 @@ def _mlp(inp: int, hidden, out: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def _models(observation_space, action_space, device, hidden, init_std: float):
-    """skrl's Gaussian policy and deterministic value model, ELU MLPs of ``hidden``."""
+def _models(observation_space, action_space, device, hidden, init_std: float, value_space=None):
+    """skrl's Gaussian policy and deterministic value model, ELU MLPs of ``hidden``; the value reads the
+    observation, or with ``value_space`` the state (MAPPO's centralized critic, train/skrl_mappo.py)."""
     from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
 
     n_obs, n_act = observation_space.shape[0], action_space.shape[0]
+    n_val = n_obs if value_space is None else value_space.shape[0]
+    key = "observations" if value_space is None else "states"
 
     class Policy(GaussianMixin, Model):
         def __init__(self):
@@ -49,12 +52,13 @@ def _models(observation_space, action_space, device, hidden, init_std: float):
 
     class Value(DeterministicMixin, Model):
         def __init__(self):
-            Model.__init__(self, observation_space=observation_space, action_space=action_space, device=device)
+            Model.__init__(self, observation_space=observation_space, state_space=value_space,
+                           action_space=action_space, device=device)
             DeterministicMixin.__init__(self, clip_actions=False)
-            self.net = _mlp(n_obs, hidden, 1)
+            self.net = _mlp(n_val, hidden, 1)
 
         def compute(self, inputs, role=""):
-            return self.net(inputs["observations"]), {}
+            return self.net(inputs[key]), {}
 
     return Policy().to(device), Value().to(device)
 
