@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--taper", type=float, default=None, help="ReuseConfig.taper [m] (default: ReuseConfig's)")
     p.add_argument("--plan-every", type=int, default=None, help="ReuseConfig.plan_every of the ik anchors (default: its)")
     p.add_argument("--plan-iterations", type=int, default=None, help="ReuseConfig.plan_iterations (default: its)")
+    p.add_argument("--plan-chord", type=float, default=None, help="ReuseConfig.plan_chord [m] (default: its)")
+    p.add_argument("--plan-chord-gain", type=float, default=None, help="ReuseConfig.plan_chord_gain (default: its)")
     p.add_argument("--stagger", type=int, default=0, help="fold i's local action starts after i * T control steps")
     p.add_argument("--freeze-after", type=int, default=None, help="every local action off from control step T on")
     add_goals_flag(p)
@@ -43,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
 def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1.0, episodes: int = 300,
                  seed: int, anchor: str = "elbow", taper: float | None = None, stagger: int = 0,
                  freeze_after: int | None = None, plan_every: int | None = None,
-                 plan_iterations: int | None = None) -> dict:
+                 plan_iterations: int | None = None, plan_chord: float | None = None,
+                 plan_chord_gain: float | None = None) -> dict:
     """theta = 0 episodes of the fold policy ``local`` (a loaded policy directory) on the n-fold snake of its
     own dynamics; the figures this script prints (see the module docstring). ``stagger`` T: fold i's local
     action is off (gain 0) for its first i * T control steps (lower folds settle first); ``freeze_after`` T:
@@ -54,7 +57,8 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
 
     # theta = [sub-goal offset (3), gain (1)] per fold; gain = 1 + theta_gain, so theta_gain = local_gain - 1.
-    plan = {k: v for k, v in (("plan_every", plan_every), ("plan_iterations", plan_iterations)) if v is not None}
+    plan = {k: v for k, v in (("plan_every", plan_every), ("plan_iterations", plan_iterations),
+                              ("plan_chord", plan_chord), ("plan_chord_gain", plan_chord_gain)) if v is not None}
     reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0, anchor=anchor, **plan,
                         **({} if taper is None else {"taper": taper}))
     env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=episode_s), reuse=reuse,
@@ -73,7 +77,8 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
     miss = env.dist > thr
     return {
-        "folds": n, "anchor": anchor, "plan_every": reuse.plan_every, "plan_iterations": reuse.plan_iterations, "taper": reuse.taper, "stagger": stagger, "freeze_after": freeze_after,
+        "folds": n, "anchor": anchor, "plan_every": reuse.plan_every, "plan_iterations": reuse.plan_iterations,
+        "plan_chord": reuse.plan_chord, "plan_chord_gain": reuse.plan_chord_gain, "taper": reuse.taper, "stagger": stagger, "freeze_after": freeze_after,
         "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
@@ -96,7 +101,8 @@ def main():
                                   local_gain=args.local_gain, episodes=args.episodes, seed=seed,
                                   anchor=args.anchor, taper=args.taper, stagger=args.stagger,
                                   freeze_after=args.freeze_after, plan_every=args.plan_every,
-                                  plan_iterations=args.plan_iterations), indent=2))
+                                  plan_iterations=args.plan_iterations, plan_chord=args.plan_chord,
+                                  plan_chord_gain=args.plan_chord_gain), indent=2))
 
 
 if __name__ == "__main__":

@@ -92,8 +92,16 @@ def mounted(spec):
     return spec.replace(base_pose=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
 
 
-def dls_step_reference(spec, q, goal, damping, max_error, gain, low, high):
-    """One damped-least-squares step, the slow way: the Jacobian column by column from the chain's frames."""
+def fold_chords(spec, q):
+    """Each fold's chord length [n]: its tip's distance from its base at the joint angles ``q``."""
+    bases, tips, _ = chain_frames(mounted(spec), q)
+    return np.array([np.linalg.norm(t[:3, 3] - b[:3, 3]) for b, t in zip(bases, tips)])
+
+
+def dls_step_reference(spec, q, goal, damping, max_error, gain, low, high, chord=0.0, chord_gain=0.0):
+    """One damped-least-squares step, the slow way: the Jacobian column by column from the chain's frames; with
+    ``chord`` > 0 plus the null-space projection of z = -chord_gain * grad_q sum_i (|c_i| - chord)^2 / 2, the
+    gradient by central differences of the fold chords over every joint."""
     _, tips, links = chain_frames(mounted(spec), q)
     tip = tips[-1][:3, 3]
     e = goal - tip
@@ -103,5 +111,15 @@ def dls_step_reference(spec, q, goal, damping, max_error, gain, low, high):
     for j, L in enumerate(links):
         axis = L[:3, :3] @ AXES[spec.axis_of(j % spec.k)]
         J[:, j] = np.cross(axis, tip - L[:3, 3])
-    dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(3), e)
-    return np.clip(q + gain * dq, low, high)
+    pinv = J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(3))
+    dq = gain * pinv @ e
+    if chord > 0.0:
+        err = fold_chords(spec, q) - chord
+        z = np.zeros(spec.dof)
+        for j in range(spec.dof):
+            h = np.zeros(spec.dof)
+            h[j] = 1e-6
+            grad = (fold_chords(spec, q + h) - fold_chords(spec, q - h)) / 2e-6
+            z[j] = -chord_gain * float(err @ grad)
+        dq = dq + z - pinv @ (J @ z)
+    return np.clip(q + dq, low, high)

@@ -12,13 +12,17 @@
 #   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps.
 # Run in the background:  setsid nohup bash benchmarks/gpu/long_stacks.sh > /tmp/ls.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/ls`. Expects the wheels installed in /tmp/site (compare.sh).
+# Parts are skipped with BW="" (bench), FSEEDS="" (lever 1), B36=0 (flat36), GN="" (layer 2 over $PIPE).
 # A smoke run of the script itself on any device: DEV=cpu BW=64 W=16 IT_G=2 IT_L=2 IT_G4=2 B36=2000 EV36=1000 EPISODES=8
 set -u
 REPO=$(cd "$(dirname "$0")/../.." && pwd)
 R=${R:-/tmp/ls}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}; IT_G=${IT_G:-300}; IT_L=${IT_L:-200}; IT_G4=${IT_G4:-150}; EPISODES=${EPISODES:-300}
-SEEDS=${SEEDS:-0 1 2}; BW=${BW:-4096 16384 65536}; FSEEDS=${FSEEDS:-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
+SEEDS=${SEEDS:-0 1 2}; BW=${BW-4096 16384 65536}; GN=${GN-6 8}
+# GSET: extra flags of every layer-2 run (e.g. "--set reuse.plan_chord=0.45"), GTAG names them in the run dirs;
+# GSET2 / GTAG2 / SEEDS2: a second set of layer-2 runs beside the first (none unless GTAG2 is set)
+GSET=${GSET:-}; GTAG=${GTAG:-}; GSET2=${GSET2:-}; GTAG2=${GTAG2:-}; SEEDS2=${SEEDS2:-$SEEDS}; FSEEDS=${FSEEDS-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
 PIPE=${PIPE:-$REPO/runs/pipe_local}
 mkdir -p "$R"
 R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
@@ -52,20 +56,26 @@ fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then theta 
 }
 warm &
 # shellcheck disable=SC2086
-job bench 900 $M bench --device "$DEV" --worlds $BW --envs sim --solvers chain mujoco --seconds 2 \
+[ -n "$BW" ] && job bench 900 $M bench --device "$DEV" --worlds $BW --envs sim --solvers chain mujoco --seconds 2 \
   --out "$R/bench_gpu.json"
 wait
-for n in 6 8; do
-  for s in $SEEDS; do
-    job "g${n}_s$s" 1800 $M train global --local "$PIPE" --device "$DEV" --num-envs "$W" --iterations "$IT_G" \
-      --seed "$s" --set eval_every=25 --set spec.n=$n --out "$R/g${n}_s$s" &
+layer2() {  # layer2 TAG "SEEDS" FLAGS: layer 2 over $PIPE on each of $GN folds, one run per seed
+  local tag=$1 seeds=$2 flags=$3 n s
+  for n in $GN; do
+    for s in $seeds; do
+      # shellcheck disable=SC2086
+      job "g${n}${tag}_s$s" 1800 $M train global --local "$PIPE" --device "$DEV" --num-envs "$W" \
+        --iterations "$IT_G" --seed "$s" --set eval_every=25 --set spec.n=$n $flags --out "$R/g${n}${tag}_s$s" &
+    done
   done
-done
+}
+layer2 "$GTAG" "$SEEDS" "$GSET"
+[ -n "$GTAG2" ] && layer2 "$GTAG2" "$SEEDS2" "$GSET2"
 for s in $FSEEDS; do
   fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
   fold "delta_s$s" "$s" 0.2 &
 done
-job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
+[ "$B36" != 0 ] && job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
   --num-envs "$W" --out "$R/flat36" &
 wait
 echo "== all done $(date +%T)" >> "$R/status"

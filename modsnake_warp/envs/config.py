@@ -126,6 +126,10 @@ class ReuseConfig:
     plan_iterations: int = 5  # "ik" / "ik_local": damped-least-squares iterations per plan, each moving the tip at
     #                           most 0.1 m: re-planned every step 5 suffice; a single plan (plan_every 0) needs ~100
     #                           to converge on 8 folds (validation goals: 67 % within 2 cm at 50, 100 % at 100) [-]
+    plan_chord: float = 0.0  # "ik" / "ik_local": a null-space term of the plan moves each fold's chord (its tip
+    #                          seen from its base) toward this length, the chain's tip unmoved to first order;
+    #                          0 = off (the minimum-norm plan spreads the bend evenly: chords near full reach) [m]
+    plan_chord_gain: float = 1.0  # gain of that term: rad per plan iteration per (m of chord error * m/rad) [rad/m^2]
     segment: float = DEFAULT_SEGMENT  # the elbow anchor's shortest segment per fold (zero-theta 87 % on 2x6 at 0.4) [m]
     subgoal_scale: float = 0.15  # offset range per axis at theta = +-1 [m]
     gain_scale: float = 0.5  # gain = 1 + gain_scale * theta [-]
@@ -150,8 +154,11 @@ class ReuseConfig:
         v.int_in_range("ReuseConfig.plan_iterations", self.plan_iterations, 1, 1000)
         v.non_negative("ReuseConfig.w_local", self.w_local)
         v.non_negative("ReuseConfig.taper", self.taper)
+        v.non_negative("ReuseConfig.plan_chord", self.plan_chord)
+        v.non_negative("ReuseConfig.plan_chord_gain", self.plan_chord_gain)
         for name, high in (("subgoal_scale", 10.0), ("segment", 100.0), ("gain_scale", 10.0),
-                           ("residual_scale", 10.0), ("w_local", 1.0e3), ("taper", 10.0)):  # [m, m, -, -, -, m]
+                           ("residual_scale", 10.0), ("w_local", 1.0e3), ("taper", 10.0), ("plan_chord", 100.0),
+                           ("plan_chord_gain", 100.0)):  # [m, m, -, -, -, m, m, rad/m^2]
             v.at_most(f"ReuseConfig.{name}", getattr(self, name), high)
 
     @property
@@ -190,4 +197,5 @@ class ReuseConfig:
         field must be there, except those runs saved before they existed did without: ``taper`` (they ran with
         taper 0, not today's default) and the plan's settings (they had no planning anchor)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReuseConfig", {"taper": 0.0, "plan_every": 1,
-                                                                     "plan_iterations": 5}))
+                                                                     "plan_iterations": 5, "plan_chord": 0.0,
+                                                                     "plan_chord_gain": 1.0}))

@@ -139,7 +139,8 @@ class ReuseEnv(SnakeReachBase):
         launch_step_chain_ik(
             q_in=s.joint_q_wp, axes=self._axes, goal=self._goal_mount.flatten(), link_length=sp.link_length,
             damping=ik.damping, max_error=ik.max_error, gain=ik.gain, low=sp.target_low, high=sp.target_high,
-            iterations=self.reuse.plan_iterations, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
+            iterations=self.reuse.plan_iterations, k=sp.k, chord=self.reuse.plan_chord,
+            chord_gain=self.reuse.plan_chord_gain, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
         )
         launch_eval_fold_tips_of_angles(q=self._q_plan, axes=self._axes, k=sp.k, link_length=sp.link_length,
                                         in_fold=self.reuse.anchor_code == Anchor.IK_LOCAL, fold_tip=self._waypoint,
