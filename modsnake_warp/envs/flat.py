@@ -20,7 +20,7 @@ class FlatEnv(SnakeReachBase):
                  seed: int = 0):
         super().__init__(spec, task or ReachConfig(), num_envs, device, seed, action_per_fold=spec.k)
         self.num_actions = spec.dof
-        self.max_episode_length = self.cfg.episode_steps(spec.control_hz)
+        self.max_episode_length = self.cfg.episode_steps(spec.control_hz, spec.n)
         self.control_steps_per_step = 1
         self._reset(torch.ones(num_envs, dtype=torch.bool, device=self.device))
 

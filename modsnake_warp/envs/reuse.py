@@ -39,7 +39,7 @@ class ReuseEnv(SnakeReachBase):
             raise ConfigError(f"ReuseConfig.taper: got {self.reuse.taper!r} for a local policy with absolute "
                               "actions, allowed: 0 (it scales delta actions)")
         self.local_policy = local.policy
-        steps = task.episode_steps(spec.control_hz)
+        steps = task.episode_steps(spec.control_hz, spec.n)
         if steps % self.reuse.decimation:
             raise ConfigError(
                 f"ReuseConfig.decimation: {self.reuse.decimation} does not divide the episode's {steps} control "
