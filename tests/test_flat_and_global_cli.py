@@ -20,7 +20,7 @@ def test_flat_env_contract_and_same_goals_as_reuse(tiny_local_dir, device):
     flat = FlatEnv(SnakeSpec(), num_envs=6, device=device, seed=4)
     reuse = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir, device), num_envs=6, device=device, seed=4)
     assert torch.equal(flat.goal_world(), reuse.goal_world()), "same goal stream for both methods"
-    assert flat.num_actions == 12 and flat.max_episode_length == 100
+    assert flat.num_actions == 12 and flat.max_episode_length == 200  # 2 s per fold
     before = flat.sim.command.clone().cpu()
     a = torch.randn(6, 12, generator=torch.Generator().manual_seed(0)) * 2
     obs, rew, done, extras = flat.step(a.to(flat.device))
@@ -33,11 +33,11 @@ def test_flat_env_contract_and_same_goals_as_reuse(tiny_local_dir, device):
 
 
 def test_episode_length_grows_per_fold_alike_for_flat_and_reuse(tiny_local_dir):
-    """An n-fold episode lasts episode_s + (n - 1) * episode_s_per_fold for every method; the step that reaches it
+    """An n-fold episode lasts episode_s * (1 + (n - 1) * episode_fold_scale) for every method; the step that reaches it
     ends the episode (a time-out), and not one step earlier."""
     from modsnake_warp.envs import ReachConfig
 
-    task = ReachConfig(episode_s=0.2, episode_s_per_fold=0.1)  # 3 folds: 0.4 s = 20 control steps at 50 Hz
+    task = ReachConfig(episode_s=0.2, episode_fold_scale=0.5)  # 3 folds: 0.4 s = 20 control steps at 50 Hz
     flat = FlatEnv(SnakeSpec(n=3), task=task, num_envs=2, seed=0)
     reuse = ReuseEnv(SnakeSpec(n=3), load_policy_dir(tiny_local_dir), task=task, num_envs=2, seed=0)
     for env in (flat, reuse):
@@ -45,10 +45,10 @@ def test_episode_length_grows_per_fold_alike_for_flat_and_reuse(tiny_local_dir):
         for t in range(20):
             _, _, done, extras = env.step(torch.zeros(2, env.num_actions))
             assert bool(done.any()) == (t == 19) and bool(extras["time_outs"].all()) == (t == 19)
-    assert ReachConfig(episode_s=0.2, episode_s_per_fold=0.1).episode_steps(50.0) == 10  # one fold: episode_s
+    assert task.episode_steps(50.0) == 10 and task.episode_steps(50.0, 2) == 15  # one fold: episode_s
     old = ReachConfig().to_dict()
-    del old["episode_s_per_fold"]
-    assert ReachConfig.from_saved(old).episode_s_per_fold == 0.0  # runs saved before it: fixed episodes
+    del old["episode_fold_scale"]
+    assert ReachConfig.from_saved(old).episode_fold_scale == 0.0  # runs saved before it: fixed episodes
 
 
 @pytest.fixture(scope="module")

@@ -49,10 +49,10 @@ def test_render_global_policy_draws_every_fold_and_its_subgoal(tmp_path):
 
     pol = _policy_dir(tmp_path / "pol", SnakeSpec(), ReachConfig(episode_s=0.2), "global")
     out = str(tmp_path / "g.gif")
-    res = render_rollout(pol, out, envs=2, fps=50, size_px=160)  # default: one episode (0.2 s = 10 steps)
-    assert res["frames"] == 11 and res["stage"] == "global" and res["n"] == 2
+    res = render_rollout(pol, out, envs=2, fps=50, size_px=160)  # default: one episode (2 folds: 0.4 s = 20 steps)
+    assert res["frames"] == 21 and res["stage"] == "global" and res["n"] == 2
     frames = gif_frames(out)
-    assert len(frames) == 11 and frames[0].shape == (160, 320, 3)
+    assert len(frames) == 21 and frames[0].shape == (160, 320, 3)
     assert has_color(frames[5], fold_color(0)) and has_color(frames[5], fold_color(1))
 
 

@@ -156,7 +156,7 @@ def test_one_batched_local_call_over_all_folds(tiny_local_dir, n, device):
     obs, rew, done, extras = env.step(torch.zeros(7, env.num_actions, device=env.device))
     assert local.policy.shapes == [(7 * n, 30)] * 5
     assert obs["policy"].shape == (7, env.obs_dim) and rew.shape == (7,) and torch.isfinite(rew).all()
-    assert env.max_episode_length == 20 and env.control_steps_per_step == 5
+    assert env.max_episode_length == 20 * n and env.control_steps_per_step == 5  # 2 s per fold, 5 steps a theta
     assert "/reward/local_distance" in extras["log"] and "/subgoal_distance" in extras["log"]
 
 

@@ -184,7 +184,7 @@ def test_rollout_stage_replays_the_simulator(stage, tmp_path):
     from modsnake_warp.usd.cli import export_policy_rollout
 
     spec = SnakeSpec()
-    reach = ReachConfig(episode_s=0.2)  # 10 control steps: the rollout crosses resets, so the goal moves
+    reach = ReachConfig(episode_s=0.2)  # 2 folds: 20 control steps: the rollout crosses a reset, so the goal moves
     pol_dir = _policy_dir(tmp_path / "pol", spec, reach, stage)
     E, seconds, seed = 2, 0.5, 5
     out = export_policy_rollout(pol_dir, E, seconds, str(tmp_path / "roll.usda"), "cpu", seed)

@@ -11,7 +11,7 @@ from ..kernels.theta import DEFAULT_SEGMENT, Anchor, theta_width
 #: Upper bounds of ReachConfig's open-ended fields: what a real run could want.
 REACH_UPPER_BOUNDS = {
     "episode_s": 60.0,  # [s] (3000 control steps at 50 Hz; evaluation runs whole episodes)
-    "episode_s_per_fold": 10.0,  # [s]
+    "episode_fold_scale": 10.0,  # [-]
     "success_threshold": 1.0,  # [m]
     "action_scale": 3.2,  # [rad] (more than the whole joint range per step)
     "action_clip": 100.0,  # [-]
@@ -30,9 +30,11 @@ class ReachConfig:
     """Reach task settings shared by the local, reuse and flat envs. Validated on construction."""
 
     episode_s: float = 2.0  # episode length of a one-fold arm; success is judged at its end [s]
-    episode_s_per_fold: float = 0.0  # added to episode_s per fold beyond the first: an n-fold episode lasts
-    #                                  episode_s + (n - 1) * this (a longer arm needs longer to settle; the flat,
-    #                                  A3C and reuse envs of one n all get the same) [s]
+    episode_fold_scale: float = 1.0  # each fold beyond the first adds this many episode_s: an n-fold episode lasts
+    #                                  episode_s * (1 + (n - 1) * this), 2 s per 0.6 m fold at 1 (the default),
+    #                                  a fixed episode at 0. Every method of one n gets the same. Chosen on
+    #                                  validation goals, theta = 0 over the pipeline fold: 2 / 4 / 6 folds 93.7 /
+    #                                  90.0 / 66.0 % at 2 s, 98.3 / 99.7 / 97.3 % at 1 (docs/lab/layer2.md §21) [-]
     success_threshold: float = 0.02  # tip within this distance of the goal at the end counts as success [m]
     action_mode: str = "delta"  # "delta": target += action_scale * a; "absolute": a in [-1, 1] spans the range
     action_scale: float = 0.1  # joint-target change per unit action and control step (delta mode) [rad]
@@ -59,7 +61,7 @@ class ReachConfig:
     def validate(self) -> None:
         """Raise :class:`~modsnake_warp.validate.ConfigError` naming the first bad field."""
         v.positive("ReachConfig.episode_s", self.episode_s)
-        v.non_negative("ReachConfig.episode_s_per_fold", self.episode_s_per_fold)
+        v.non_negative("ReachConfig.episode_fold_scale", self.episode_fold_scale)
         v.positive("ReachConfig.success_threshold", self.success_threshold)
         v.one_of("ReachConfig.action_mode", self.action_mode, ("delta", "absolute"))
         v.positive("ReachConfig.action_scale", self.action_scale)
@@ -86,8 +88,8 @@ class ReachConfig:
         return dataclasses.replace(self, near_goal_fraction=0.0, base_motion=0.0)
 
     def episode_seconds(self, n: int = 1) -> float:
-        """An n-fold arm's episode length [s]: episode_s + (n - 1) * episode_s_per_fold."""
-        return self.episode_s + (n - 1) * self.episode_s_per_fold
+        """An n-fold arm's episode length [s]: episode_s * (1 + (n - 1) * episode_fold_scale)."""
+        return self.episode_s * (1.0 + (n - 1) * self.episode_fold_scale)
 
     def episode_steps(self, control_hz: float, n: int = 1) -> int:
         """Control steps per episode of an n-fold arm (at least 1)."""
@@ -107,7 +109,7 @@ class ReachConfig:
         """The task a saved run trained on (its config.json's ``reach``): every field must be there, except the
         moving base's and the per-fold episode time, which runs saved before they existed trained without (0)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReachConfig", {"base_motion": 0.0, "base_motion_s": 1.0,
-                                                                     "episode_s_per_fold": 0.0}))
+                                                                     "episode_fold_scale": 0.0}))
 
 
 ANCHORS = tuple(a.name.lower() for a in Anchor)  # ReuseConfig.anchor's names of the kernel's Anchor codes

@@ -15,7 +15,7 @@ policy on all joints). Their kwargs are the CLI's preset sections: ``spec`` (Sna
 (ReachConfig), ``reuse`` (ReuseConfig), merged over the stage's preset exactly as ``--set`` does; ``held_out``
 drops the training curricula (the evaluation task); ``device`` "cpu" or "cuda:N"; ``seed`` the goal stream.
 
-Semantics: an episode lasts ``reach.episode_s`` and ends *truncated* (a time-out: success is judged then, within
+Semantics: an episode lasts ``reach.episode_seconds(n)`` and ends *truncated* (a time-out: success is judged then, within
 ``reach.success_threshold`` of the goal); a world whose physics went non-finite ends *terminated* (a failure).
 The vector env resets ended worlds in the same step (``AutoresetMode.SAME_STEP``): the observation returned is
 the new episode's first, the ended one's last is in ``infos["final_obs"]`` and its ``success`` /
