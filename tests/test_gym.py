@@ -12,7 +12,7 @@ from modsnake_warp import SnakeSpec  # noqa: E402
 from modsnake_warp.envs import FlatEnv, LocalReachEnv, ReachConfig  # noqa: E402
 from modsnake_warp.train.presets import load_preset  # noqa: E402
 
-SHORT = {"episode_s": 0.2}  # 10 control steps per episode
+SHORT = {"episode_s": 0.2}  # 10 control steps per episode of one fold, 20 of two
 
 
 @pytest.mark.parametrize("stage", ["local", "flat", "global"])
@@ -25,10 +25,12 @@ def test_gymnasium_env_checker_passes_on_one_world(stage, tiny_local_dir):
     env = snake_gym.SnakeEnv(stage, **kw)
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=3)
-    for t in range(10):
+    T = 10 if stage == "local" else 20  # 0.2 s per fold
+    for t in range(T):
         obs, rew, term, trunc, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs) and isinstance(rew, float)
-    assert trunc and not term and set(info) == {"success", "final_distance"}  # the 2 s task's time-out
+        assert trunc == (t == T - 1) and not term
+    assert set(info) == {"success", "final_distance"}  # the task's time-out
     env.close()
 
 

@@ -218,9 +218,12 @@ def test_rollout_stage_replays_the_simulator(stage, tmp_path):
         obs = env.get_observations()
         while len(body_q) <= steps:
             obs, _, _, _ = env.step(pol.policy(obs["policy"]))
-    # Frame 10 ends the first episode (its goal); frame 11 is one step into the next (a new goal).
-    np.testing.assert_array_equal(goals[9], goals[10])
-    assert not np.allclose(goals[10], goals[11])
+    # Frame T ends the first episode (its goal; T = 10 control steps for a fold, 20 for 2 folds); frame T + 1 is
+    # one step into the next (a new goal).
+    T = env.max_episode_length
+    assert T == (10 if stage == "local" else 20) and steps > T
+    np.testing.assert_array_equal(goals[T - 1], goals[T])
+    assert not np.allclose(goals[T], goals[T + 1])
 
     offsets = []
     for e in range(E):
