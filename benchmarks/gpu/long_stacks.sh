@@ -9,7 +9,9 @@
 #            a constant command) and, as the control, delta actions, seeds $FSEEDS; for each, theta = 0 on 4 and 8
 #            folds (benchmarks/fold_settling.py, validation goals, CPU; taper 0 for absolute folds, whose actions it
 #            would pull to mid-range) and layer 2 on 4 folds ($IT_G4 iterations);
-#   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps.
+#   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps;
+#   cmpN     with CMP="N:BUDGET ...": `modsnake compare --folds N --methods reuse_pretrained flat` over $PIPE, seed 0,
+#            held-out curves every $EVC steps (the steps-to-90 % figure on the task's current episode length).
 # Run in the background:  setsid nohup bash benchmarks/gpu/long_stacks.sh > /tmp/ls.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/ls`. Expects the wheels installed in /tmp/site (compare.sh).
 # Parts are skipped with BW="" (bench), FSEEDS="" (lever 1), B36=0 (flat36), GN="" (layer 2 over $PIPE).
@@ -23,6 +25,7 @@ SEEDS=${SEEDS:-0 1 2}; BW=${BW-4096 16384 65536}; GN=${GN-6 8}
 # GSET: extra flags of every layer-2 run (e.g. "--set reuse.plan_chord=0.45"), GTAG names them in the run dirs;
 # GSET2 / GTAG2 / SEEDS2: a second set of layer-2 runs beside the first (none unless GTAG2 is set)
 GSET=${GSET:-}; GTAG=${GTAG:-}; GSET2=${GSET2:-}; GTAG2=${GTAG2:-}; SEEDS2=${SEEDS2:-$SEEDS}; FSEEDS=${FSEEDS-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
+CMP=${CMP:-}; EVC=${EVC:-2000000}
 PIPE=${PIPE:-$REPO/runs/pipe_local}
 mkdir -p "$R"
 R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
@@ -74,6 +77,10 @@ layer2 "$GTAG" "$SEEDS" "$GSET"
 for s in $FSEEDS; do
   fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
   fold "delta_s$s" "$s" 0.2 &
+done
+for c in $CMP; do
+  job "cmp${c%%:*}" 1800 $M compare --folds "${c%%:*}" --methods reuse_pretrained flat --local "$PIPE" \
+    --budget "${c#*:}" --eval-every "$EVC" --seeds 0 --device "$DEV" --num-envs "$W" --out "$R/cmp${c%%:*}" &
 done
 [ "$B36" != 0 ] && job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
   --num-envs "$W" --out "$R/flat36" &
