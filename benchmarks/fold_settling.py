@@ -27,7 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--local", required=True, help="a local policy directory")
     p.add_argument("--folds", type=int, default=3)
-    p.add_argument("--episode-s", type=float, default=2.0, help="episode length [s] (default 2, the task's)")
+    p.add_argument("--episode-s", type=float, default=None,
+                   help="the n-fold episode's whole length [s] (default: the task's, 2 s per fold; the θ = 0 figures "
+                        "of docs/lab/layer2.md §13-17 ran at 2 s)")
     p.add_argument("--local-gain", type=float, default=1.0, help="factor on every fold's local action (default 1)")
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--anchor", default="elbow", choices=ANCHORS, help="ReuseConfig.anchor of the sub-goals (default elbow)")
@@ -42,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1.0, episodes: int = 300,
+def settle_stats(local, n: int, *, episode_s: float | None = None, local_gain: float = 1.0, episodes: int = 300,
                  seed: int, anchor: str = "elbow", taper: float | None = None, stagger: int = 0,
                  freeze_after: int | None = None, plan_every: int | None = None,
                  plan_iterations: int | None = None, plan_chord: float | None = None,
@@ -61,7 +63,9 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
                               ("plan_chord", plan_chord), ("plan_chord_gain", plan_chord_gain)) if v is not None}
     reuse = ReuseConfig(theta="subgoal_gain", gain_scale=1.0, anchor=anchor, **plan,
                         **({} if taper is None else {"taper": taper}))
-    env = ReuseEnv(local.spec.replace(n=n), local, task=ReachConfig(episode_s=episode_s), reuse=reuse,
+    # episode_s: the whole n-fold episode (no per-fold growth on top); None: the task's default for n folds.
+    task = ReachConfig() if episode_s is None else ReachConfig(episode_s=episode_s, episode_fold_scale=0.0)
+    env = ReuseEnv(local.spec.replace(n=n), local, task=task, reuse=reuse,
                    num_envs=episodes, seed=seed)
     theta = torch.zeros(env.num_envs, n, reuse.theta_per_fold(local.spec.k))
     decay = {}
@@ -79,7 +83,7 @@ def settle_stats(local, n: int, *, episode_s: float = 2.0, local_gain: float = 1
     return {
         "folds": n, "anchor": anchor, "plan_every": reuse.plan_every, "plan_iterations": reuse.plan_iterations,
         "plan_chord": reuse.plan_chord, "plan_chord_gain": reuse.plan_chord_gain, "taper": reuse.taper, "stagger": stagger, "freeze_after": freeze_after,
-        "episode_s": episode_s, "local_gain": local_gain, "episodes": episodes,
+        "episode_s": task.episode_seconds(n), "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
         "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],

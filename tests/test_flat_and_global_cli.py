@@ -73,6 +73,19 @@ def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
     assert res["stage"] == "global" and res["episodes"] == 6
 
 
+def test_global_validates_its_start_which_is_theta_zero(global_dir, tiny_local_dir):
+    """The first validation (iteration 0, before any update) is theta = 0's: the same final distances as an episode
+    of the env stepped with zero actions on the validation goals."""
+    from modsnake_warp.evaluate import VALIDATION_SEED, run_episodes
+
+    first = json.load(open(os.path.join(global_dir, "metrics.json")))["history"][0]
+    assert (first["iteration"], first["env_steps"]) == (0, 0)
+    env = ReuseEnv(SnakeSpec(), load_policy_dir(tiny_local_dir), num_envs=8, seed=VALIDATION_SEED)
+    zero = run_episodes(env, lambda obs: torch.zeros(8, env.num_actions))
+    assert first["success_rate"] == zero["success_rate"]
+    assert first["mean_final_distance_m"] == pytest.approx(zero["mean_final_distance_m"], rel=1e-6)
+
+
 def test_global_eval_refuses_other_n(global_dir, capsys):
     assert main(["eval", "--policy", global_dir, "--set", "spec.n=3"]) == 2
     assert "SnakeSpec.n is 3 here but the policy was trained for n=2" in capsys.readouterr().err

@@ -272,6 +272,8 @@ class _Iterations:
                 curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
             curve.start(trainer.policy(), trainer.state.wall_s)
         progress.begin(trainer.state.iteration, self.end_it, trainer.state.wall_s)
+        if main and plan.preset.get("eval_start") and trainer.state.iteration == 0:
+            progress.say(f"validation of the starting policy (iteration 0): {100 * self.validate(trainer):.1f}%")
 
     def validate(self, tr) -> float:
         """One validation evaluation, recorded in the history; the best one's weights saved to model_best.pt."""

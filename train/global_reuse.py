@@ -14,6 +14,10 @@ PRESET = {
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    # Validate the starting policy too (iteration 0: theta = 0, the zero-initialised output, is the anchors' prior),
+    # so keep_best returns it where training does not beat it on validation: with 2 s per fold theta = 0 is at
+    # 97-99 % and PPO's theta noise costs ~1 point (3 folds: held-out 98.2 % at theta = 0, 97.2 % trained; §21).
+    "eval_start": True,
     # A fold-shared layer-2 run (runner.actor/critic.class_name FoldSharedMLPModel) to start from, of any n (e.g.
     # trained on 4 folds, fine-tuned on 8): its networks, normalizers and per-fold action std; None = from scratch.
     "init_from": None,

@@ -60,6 +60,8 @@ def check_counts(preset: dict) -> None:
     int_in_range("preset.eval_episodes", preset["eval_episodes"], 1, MAX_WORLDS)
     int_in_range("preset.eval_every", preset["eval_every"], 0, 10_000_000)
     boolean("preset.keep_best", preset["keep_best"])
+    if "eval_start" in preset:
+        boolean("preset.eval_start", preset["eval_start"])
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:
