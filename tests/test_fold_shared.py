@@ -128,7 +128,8 @@ def test_fine_tuned_on_three_folds_from_two(tiny_local_dir, tmp_path, capsys):
     assert wa.keys() == wb.keys() and len(wa) >= 4
     for key in wa:
         assert_allclose(wb[key].numpy(), wa[key].numpy(), atol=1e-6, err_msg=key)
-    ck_a = torch.load(os.path.join(src, "model.pt"), weights_only=False)["actor_state_dict"]
+    # The start is the source's best validated checkpoint (model_best.pt; here its iteration 0, validated first).
+    ck_a = torch.load(os.path.join(src, "model_best.pt"), weights_only=False)["actor_state_dict"]
     ck_b = torch.load(os.path.join(dst, "model.pt"), weights_only=False)["actor_state_dict"]
     std_a, std_b = ck_a["distribution.std_param"], ck_b["distribution.std_param"]
     assert std_a.shape == (2 * 3,) and std_b.shape == (3 * 3,)
