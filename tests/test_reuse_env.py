@@ -164,7 +164,7 @@ def test_reuse_refuses_mismatched_fold_and_bad_decimation(tiny_local_dir):
     local = load_policy_dir(tiny_local_dir)
     with pytest.raises(ConfigError, match="SnakeSpec.k is 5 here"):
         ReuseEnv(SnakeSpec(k=5), local, num_envs=2)
-    with pytest.raises(ConfigError, match="ReuseConfig.decimation: 7 does not divide the episode's 100"):
+    with pytest.raises(ConfigError, match="ReuseConfig.decimation: 7 does not divide the episode's 200"):
         ReuseEnv(SnakeSpec(), local, reuse=ReuseConfig(decimation=7), num_envs=2)
     with pytest.raises(ConfigError, match="ReuseConfig.theta: got 'gain'"):
         ReuseConfig(theta="gain")
