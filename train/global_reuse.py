@@ -16,7 +16,8 @@ PRESET = {
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
     # Validate the starting policy too (iteration 0: theta = 0, the zero-initialised output, is the anchors' prior),
     # so keep_best returns it where training does not beat it on validation: with 2 s per fold theta = 0 is at
-    # 97-99 % and PPO's theta noise costs ~1 point (3 folds: held-out 98.2 % at theta = 0, 97.2 % trained; §21).
+    # 96-99 % and training falls below it (validation goals, 8 folds: 95.9 % at iteration 0, 48.1 % at 50;
+    # 4 folds: 99.6 %, then 97.7-99.4 %; docs/lab/layer2.md §21).
     "eval_start": True,
     # A fold-shared layer-2 run (runner.actor/critic.class_name FoldSharedMLPModel) to start from, of any n (e.g.
     # trained on 4 folds, fine-tuned on 8): its networks, normalizers and per-fold action std; None = from scratch.
