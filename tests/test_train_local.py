@@ -161,3 +161,47 @@ def test_keep_best_exports_the_best_validated_policy(tmp_path, monkeypatch):
 
         out_ck = trainer.policy()(TensorDict({"policy": x}, batch_size=[4]))
         assert torch.allclose(script(x), out_ck, atol=1e-6) == same
+
+
+def _trainer(**runner_keys):
+    base = load_preset("local")["runner"]
+    algorithm = {**base["algorithm"], "schedule": "fixed", "learning_rate": 1.0e-3, "num_learning_epochs": 1,
+                 "num_mini_batches": 1}
+    runner = {**base, "num_steps_per_env": 4, "algorithm": algorithm, **runner_keys}
+    return PPOTrainer(LocalReachEnv(SnakeSpec(), num_envs=8, seed=0), runner)
+
+
+def _moved(before, module):
+    """The largest change of any parameter of ``module`` since ``before`` (a list of copies)."""
+    return max(float((p.detach() - b).abs().max()) for p, b in zip(module.parameters(), before, strict=True))
+
+
+def test_actor_lr_scale_scales_the_actors_first_adam_step():
+    """Adam's first step moves every weight with a non-zero gradient by the learning rate (|m^/sqrt(v^)| = 1),
+    so after one update of one mini-batch the actor's largest change is lr * scale and the critic's lr."""
+    tr = _trainer(actor_lr_scale=0.1)
+    actor, critic = tr.alg.actor, tr.alg.critic
+    a0, c0 = [p.detach().clone() for p in actor.parameters()], [p.detach().clone() for p in critic.parameters()]
+    tr.learn(1)
+    assert _moved(a0, actor) == pytest.approx(1.0e-4, rel=1e-3)
+    assert _moved(c0, critic) == pytest.approx(1.0e-3, rel=1e-3)
+
+
+def test_critic_warmup_holds_the_actor_then_releases_it():
+    tr = _trainer(critic_warmup=2)
+    actor, critic = tr.alg.actor, tr.alg.critic
+    a0, c0 = [p.detach().clone() for p in actor.parameters()], [p.detach().clone() for p in critic.parameters()]
+    tr.learn(2)
+    assert _moved(a0, actor) == 0.0 and _moved(c0, critic) > 0.0
+    tr.learn(1)
+    assert _moved(a0, actor) > 0.0
+
+
+def test_actor_lr_keys_refuse_the_adaptive_schedule():
+    from modsnake_warp.train.presets import check_runner
+    from modsnake_warp.validate import ConfigError
+
+    runner = {**load_preset("local")["runner"], "critic_warmup": 3}
+    assert runner["algorithm"]["schedule"] == "adaptive"
+    with pytest.raises(ConfigError, match=r"preset.runner.critic_warmup: got 3 with .*'adaptive', allowed: 0"):
+        check_runner(runner, num_envs=64)

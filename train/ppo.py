@@ -77,6 +77,8 @@ class PPOTrainer:
         cfg = {**runner_cfg, "algorithm": dict(runner_cfg["algorithm"])}
         # Ours, not rsl-rl's: start the actor at a zero mean action (the prior of a residual-style action).
         zero_init = bool(cfg.pop("zero_init_actor_output", False))
+        self.actor_lr_scale = float(cfg.pop("actor_lr_scale", 1.0))
+        self.critic_warmup = int(cfg.pop("critic_warmup", 0))
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both models; our summary is shorter
                 self.runner = _Runner(env, cfg, log_dir=log_dir, device=str(device))
@@ -88,6 +90,13 @@ class PPOTrainer:
             with torch.no_grad():
                 last.weight.zero_()
                 last.bias.zero_()
+        if self.actor_lr_scale != 1.0 or self.critic_warmup:
+            # Two parameter groups, actor first: the actor's Adam step (about the learning rate per weight, whatever
+            # the gradient's size) is large against a small init_std, while the critic needs the whole rate.
+            lr = self.alg.learning_rate
+            self.alg.optimizer = type(self.alg.optimizer)([
+                {"params": list(self.alg.actor.parameters()), "lr": lr * self.actor_lr_scale},
+                {"params": list(self.alg.critic.parameters()), "lr": lr}], lr=lr)
         self.state = TrainState()
         # Counted in simulator control steps, so envs that act every few control steps compare fairly.
         # Under torchrun every rank steps its own worlds: the iteration's steps are all ranks' steps.
@@ -141,7 +150,11 @@ class PPOTrainer:
 
     # ------------------------------------------------------------------ training
     def _update(self):
-        """alg.update() with :attr:`update_threads` torch threads, one again afterwards."""
+        """alg.update() with :attr:`update_threads` torch threads, one again afterwards; during the critic's
+        warm-up the actor's learning rate is 0."""
+        if self.critic_warmup:
+            warm = self.state.iteration < self.critic_warmup
+            self.alg.optimizer.param_groups[0]["lr"] = 0.0 if warm else self.alg.learning_rate * self.actor_lr_scale
         if self.update_threads <= 1:
             return self.alg.update()
         before = torch.get_num_threads()

@@ -113,6 +113,11 @@ def check_runner(runner: dict, num_envs: int, where: str = "preset.runner") -> N
     int_at_least(f"{where}.save_interval", runner["save_interval"], 1)
     if "zero_init_actor_output" in runner:
         boolean(f"{where}.zero_init_actor_output", runner["zero_init_actor_output"])
+    if "actor_lr_scale" in runner:
+        positive(f"{where}.actor_lr_scale", runner["actor_lr_scale"])
+        at_most(f"{where}.actor_lr_scale", runner["actor_lr_scale"], 1.0)
+    if "critic_warmup" in runner:
+        int_in_range(f"{where}.critic_warmup", runner["critic_warmup"], 0, 100_000)
     groups = runner["obs_groups"]
     if groups != {"actor": ["policy"], "critic": ["policy"]}:
         raise ConfigError(f"{where}.obs_groups: got {groups!r}, allowed: {{'actor': ['policy'], 'critic': "
@@ -130,5 +135,10 @@ def check_runner(runner: dict, num_envs: int, where: str = "preset.runner") -> N
         at_most(f"{at}.{key}", a[key], high)
     for key in ("gamma", "lam"):
         in_range(f"{at}.{key}", a[key], 0.0, 1.0)
+    if a["schedule"] == "adaptive":  # its learning-rate steps overwrite every parameter group's rate
+        for key, off in (("actor_lr_scale", 1.0), ("critic_warmup", 0)):
+            if runner.get(key, off) != off:
+                raise ConfigError(f"{where}.{key}: got {runner[key]!r} with {at}.schedule 'adaptive', allowed: "
+                                  f"{off} (or schedule 'fixed')")
     int_in_range(f"{at}.num_learning_epochs", a["num_learning_epochs"], 1, 1000)
     int_in_range(f"{at}.num_mini_batches", a["num_mini_batches"], 1, num_envs * runner["num_steps_per_env"])

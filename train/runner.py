@@ -20,16 +20,20 @@ PPO_ALGORITHM = {
 
 
 def ppo_runner(*, num_steps_per_env: int, hidden_dims: list[int], init_std: float,
-               zero_init_actor_output: bool = False, save_interval: int = 50, **algorithm) -> dict:
+               zero_init_actor_output: bool = False, actor_lr_scale: float = 1.0, critic_warmup: int = 0,
+               save_interval: int = 50, **algorithm) -> dict:
     """An OnPolicyRunner dict: MLP actor and critic of ``hidden_dims`` (ELU, observation normalization), a
     Gaussian actor of scalar ``init_std``, PPO with :data:`PPO_ALGORITHM` updated by ``algorithm``.
-    ``zero_init_actor_output`` (ours, not rsl-rl's) starts the actor at a zero mean action."""
+    Ours, not rsl-rl's: ``zero_init_actor_output`` starts the actor at a zero mean action; ``actor_lr_scale``
+    gives the actor (its std included) that fraction of the learning rate, the critic the whole; ``critic_warmup``
+    trains only the critic for that many first iterations (both need the fixed schedule)."""
     unknown = sorted(set(algorithm) - set(PPO_ALGORITHM))
     if unknown:  # a typo in a preset file, caught when it is imported
         raise KeyError(f"ppo_runner: unknown algorithm key(s) {unknown}, allowed: {sorted(PPO_ALGORITHM)}")
     runner: dict = {"num_steps_per_env": num_steps_per_env}
     if zero_init_actor_output:
         runner["zero_init_actor_output"] = True
+    runner.update(actor_lr_scale=actor_lr_scale, critic_warmup=critic_warmup)
     runner.update({
         "save_interval": save_interval,
         "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
