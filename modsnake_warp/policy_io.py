@@ -87,8 +87,9 @@ def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int
     if stage == "local":
         return fold_obs_dim(spec.k), spec.k
     if stage == "global":
-        P = ReuseConfig.from_saved(config["reuse"]).theta_per_fold(spec.k)
-        return global_obs_dim(spec.n, spec.k, P), spec.n * P
+        reuse = ReuseConfig.from_saved(config["reuse"])
+        P = reuse.theta_per_fold(spec.k)
+        return global_obs_dim(spec.n, spec.k, P), reuse.steered_folds(spec.n) * P
     return global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # flat and a3c act on every joint
 
 

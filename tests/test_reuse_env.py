@@ -330,3 +330,22 @@ def test_plan_settings_and_the_taper_over_absolute_actions_are_refused(tmp_path)
     with pytest.raises(ConfigError, match="ReuseConfig.taper"):
         ReuseEnv(SnakeSpec(n=2), local, reuse=ReuseConfig(taper=0.2), num_envs=2)
     ReuseEnv(SnakeSpec(n=2), local, reuse=ReuseConfig(taper=0.0), num_envs=2)  # allowed without it
+
+
+def test_theta_folds_steers_only_the_last_folds(tiny_local_dir):
+    """theta_folds = 1 on 3 folds: an action of P numbers drives the snake exactly as the full theta [0, 0, a]."""
+    local = load_policy_dir(tiny_local_dir)
+    spec = SnakeSpec(n=3)
+    last = ReuseEnv(spec, local, reuse=ReuseConfig(theta_folds=1), num_envs=4, seed=3)
+    full = ReuseEnv(spec, local, num_envs=4, seed=3)
+    P = full.num_actions // 3
+    assert last.num_actions == P
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        a = torch.rand(4, P, generator=gen) * 2 - 1
+        obs_l, rew_l, _, _ = last.step(a)
+        obs_f, rew_f, _, _ = full.step(torch.cat([torch.zeros(4, 2 * P), a], 1))
+        assert torch.equal(obs_l["policy"], obs_f["policy"]) and torch.equal(rew_l, rew_f)
+    assert torch.equal(last.theta[:, :2 * P], torch.zeros(4, 2 * P))
+    with pytest.raises(ConfigError, match=r"ReuseConfig.theta_folds: got 4 on 3 folds, allowed: 0..3"):
+        ReuseEnv(spec, local, reuse=ReuseConfig(theta_folds=4), num_envs=2)

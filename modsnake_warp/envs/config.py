@@ -148,6 +148,8 @@ class ReuseConfig:
     residual_scale: float = 0.5  # residual on the local action = residual_scale * theta [-]
     decimation: int = 1  # control steps per global action; measured on the servo snake (validation, H200, 4096
     #                      worlds, 100 iterations of 3x6): 70 % at 1 against 45 % at 5, 98 % / 93 % on 2x6 [-]
+    theta_folds: int = 0  # theta drives only the last this many folds, the ones below it hold theta = 0 (their
+    #                       anchor's sub-goal); 0 = every fold. The policy's action is theta_folds * P wide [-]
     w_local: float = 0.1  # weight of the folds' summed local reach terms (the paper's eq. 8) [-]
     taper: float = 0.2  # each fold's local action is scaled by min(1, d / taper), d its tip to its sub-goal; 0 =
     #                     off. The frozen fold policy twitches near its goal, and stacked folds drive each other
@@ -164,6 +166,7 @@ class ReuseConfig:
         v.int_in_range("ReuseConfig.decimation", self.decimation, 1, 1000)
         v.int_in_range("ReuseConfig.plan_every", self.plan_every, 0, 3000)
         v.int_in_range("ReuseConfig.plan_iterations", self.plan_iterations, 1, 1000)
+        v.int_in_range("ReuseConfig.theta_folds", self.theta_folds, 0, 1000)
         v.non_negative("ReuseConfig.w_local", self.w_local)
         v.non_negative("ReuseConfig.taper", self.taper)
         v.non_negative("ReuseConfig.plan_chord", self.plan_chord)
@@ -191,6 +194,12 @@ class ReuseConfig:
         """The kernel's code of :attr:`anchor`."""
         return Anchor[self.anchor.upper()]
 
+    def steered_folds(self, n: int) -> int:
+        """How many of an n-fold snake's folds theta drives (the last ones); ConfigError past n."""
+        if self.theta_folds > n:
+            raise v.ConfigError(f"ReuseConfig.theta_folds: got {self.theta_folds} on {n} folds, allowed: 0..{n}")
+        return self.theta_folds or n
+
     def theta_per_fold(self, k: int) -> int:
         """Numbers of theta per fold: 3 (sub-goal) + 1 (gain) + k (residual), as enabled."""
         return theta_width(k, self.has_gain, self.has_residual)
@@ -210,4 +219,4 @@ class ReuseConfig:
         taper 0, not today's default) and the plan's settings (they had no planning anchor)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReuseConfig", {"taper": 0.0, "plan_every": 1,
                                                                      "plan_iterations": 5, "plan_chord": 0.0,
-                                                                     "plan_chord_gain": 1.0}))
+                                                                     "plan_chord_gain": 1.0, "theta_folds": 0}))

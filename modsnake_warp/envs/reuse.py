@@ -46,7 +46,9 @@ class ReuseEnv(SnakeReachBase):
                 f"steps, allowed: a divisor of {steps}"
             )
         super().__init__(spec, task, num_envs, device, seed, self.reuse.theta_per_fold(spec.k))
-        self.num_actions = spec.n * self._per_fold
+        # theta of the steered (last) folds only; the rows of the others stay 0 in raw_theta
+        self._steered = self.reuse.steered_folds(spec.n)
+        self.num_actions = self._steered * self._per_fold
         self.theta = self.policy_action  # [num_envs, n * P] the decoded (clipped) theta: the same tensor
         self.max_episode_length = steps // self.reuse.decimation
         self.control_steps_per_step = self.reuse.decimation
@@ -80,9 +82,10 @@ class ReuseEnv(SnakeReachBase):
         self._reset(torch.ones(W, dtype=torch.bool, device=self.device))
 
     def step(self, actions: torch.Tensor):
-        """Apply theta ``actions`` [num_envs, n*P]; run ``decimation`` control steps of the frozen local policy."""
+        """Apply theta ``actions`` [num_envs, m*P] of the last m = ``reuse.steered_folds(n)`` folds; run
+        ``decimation`` control steps of the frozen local policy."""
         s, lc, r = self.sim, self.local_cfg, self.reuse
-        self.raw_theta.copy_(actions.view(self.num_envs, -1))
+        self.raw_theta[:, (self.spec.n - self._steered) * self._per_fold:].copy_(actions.view(self.num_envs, -1))
         total = torch.zeros(self.num_envs, device=self.device)
         global_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
         local_terms = torch.zeros(len(REWARD_TERMS), device=self.device)
