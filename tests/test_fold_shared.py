@@ -18,7 +18,8 @@ from modsnake_warp.policy_io import load_policy_dir
 from modsnake_warp.train.fold_shared import FoldSharedMLPModel, fold_feature_dim, fold_features
 
 TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_every=0", "--set", "eval_episodes=8"]
-SHARED = ["--set", "runner.actor.class_name=FoldSharedMLPModel", "--set", "runner.critic.class_name=FoldSharedMLPModel"]
+SHARED = ["--set", "runner.actor.class_name=FoldSharedMLPModel", "--set", "runner.critic.class_name=FoldSharedMLPModel",
+          "--set", "reuse.theta_folds=0"]
 
 
 def rows_reference(x: np.ndarray, n: int, k: int, P: int) -> np.ndarray:
@@ -115,6 +116,10 @@ def test_only_layer_2_may_name_it(tmp_path, capsys):
     assert not os.path.exists(tmp_path / "l")
     assert main(["train", "global", "--out", str(tmp_path / "g"), "--set", "runner.actor.class_name=Transformer"]) == 2
     assert "preset.runner.actor.class_name" in capsys.readouterr().err
+    # the preset steers the last fold only; the fold-shared actor gives theta to every fold
+    assert main(["train", "global", "--out", str(tmp_path / "g"), "--local", str(tmp_path), *SHARED[:4]]) == 2
+    assert ("--set reuse.theta_folds: got 1 with runner.actor.class_name FoldSharedMLPModel, allowed: 0"
+            in capsys.readouterr().err)
 
 
 def test_fine_tuned_on_three_folds_from_two(tiny_local_dir, tmp_path, capsys):

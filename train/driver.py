@@ -119,6 +119,10 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
     local, init_checkpoint = None, None
     if entry.needs_local:
+        steered = preset["reuse"].get("theta_folds", 0)
+        if steered and preset["runner"]["actor"]["class_name"] == "FoldSharedMLPModel":
+            raise ConfigError(f"--set reuse.theta_folds: got {steered!r} with runner.actor.class_name "
+                              "FoldSharedMLPModel, allowed: 0 (the fold-shared actor gives theta to every fold)")
         if not local_pending:
             if local_dir is None:
                 raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")

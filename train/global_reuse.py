@@ -24,7 +24,12 @@ PRESET = {
     "init_from": None,
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
-    "reuse": {},  # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight
+    # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight. theta on the last fold only: with a
+    # sub-goal noise on every fold the stochastic policy fails where the deterministic one succeeds (8 folds: 8-34 %
+    # of training episodes against 96 %) and PPO drifts from the prior (validation goals, 2 s per fold: 8 folds
+    # 96.0 % at 50 iterations against 48.1 % with theta on every fold; 6 folds 96.3-98.0 % against 91.0-92.1 %;
+    # 2 folds 96.5-97.1 % against 96.1-97.3 %; docs/lab/layer2.md §22). 0 = theta on every fold.
+    "reuse": {"theta_folds": 1},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
         num_steps_per_env=16,  # global steps (each = reuse.decimation control steps)
         # theta = 0 is the anchors' prior (ik_local: 92 / 89 % on 2 / 4 folds at theta = 0, docs §17): start the
