@@ -79,7 +79,8 @@ def test_registered_ids_and_their_kwargs(tiny_local_dir):
                        local=tiny_local_dir, spec={"n": 3}, reuse={"theta": "subgoal"}, torch_arrays=True)
     obs, _ = vec.reset(seed=0)
     assert isinstance(obs, torch.Tensor) and obs.shape == (3, vec.single_observation_space.shape[0])
-    assert vec.single_action_space.shape == (3 * 3,) and vec.single_action_space.high.max() == 1.0
+    # the global preset's task: theta (3 numbers, a sub-goal) on the last of the 3 folds only
+    assert vec.single_action_space.shape == (3,) and vec.single_action_space.high.max() == 1.0
     env = gym.make("ModSnake-Reach-Fold-v0")
     assert env.action_space.shape == (6,)
     from modsnake_warp.validate import ConfigError
