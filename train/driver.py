@@ -119,8 +119,10 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     config = {"stage": stage, "preset": preset, "reach": reach.to_dict(), "device": device}
     local, init_checkpoint = None, None
     if entry.needs_local:
-        steered = preset["reuse"].get("theta_folds", 0)
-        if steered and preset["runner"]["actor"]["class_name"] == "FoldSharedMLPModel":
+        from .fold_shared import is_fold_shared
+
+        steered = preset["reuse"]["theta_folds"]  # resolve_preset wrote the whole ReuseConfig
+        if steered and is_fold_shared(config):
             raise ConfigError(f"--set reuse.theta_folds: got {steered!r} with runner.actor.class_name "
                               "FoldSharedMLPModel, allowed: 0 (the fold-shared actor gives theta to every fold)")
         if not local_pending:
