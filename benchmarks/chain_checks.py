@@ -1,6 +1,6 @@
 """Robustness and energy of the chain solver (issue #13), one JSON line per check.
 
-- ``episodes``: ``--episodes`` random-target episodes of 2 s on the default 2x6 snake (a new uniform target
+- ``episodes``: ``--episodes`` random-target episodes of 2 s on the default snake of ``--folds`` folds (a new uniform target
   inside the limits every 0.5 s, slewed as in training; every episode starts from a uniform random pose):
   whether any world went non-finite, the largest joint excursion past a limit [rad].
 - ``full_speed``: targets jumping between the two extremes every 0.1 s with the slew limit lifted
@@ -10,7 +10,7 @@
   largest and secular (last fifth's mean against the first's), for the chain solver and, beside it, Newton's
   MuJoCo solver at the same steps (benchmarks/integrators.py runs it for each integrator).
 
-    python benchmarks/chain_checks.py [--episodes 10000] [--worlds 1000] [--substeps 2] [--out FILE]
+    python benchmarks/chain_checks.py [--episodes 10000] [--worlds 1000] [--substeps 2] [--folds 2] [--out FILE]
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def episodes_check(spec, worlds: int, episodes: int, seed: int = 0) -> dict:
         finite = finite and bool(torch.isfinite(q).all())
         over = max(over, float((q.abs() - spec.limit_upper).clamp(min=0).max()))
         done += worlds
-    return {"check": "episodes", "episodes": done, "seconds_each": 2.0, "finite": finite,
+    return {"check": "episodes", "n": spec.n, "substeps": sim.substeps, "integrator": spec.integrator, "episodes": done, "seconds_each": 2.0, "finite": finite,
             "max_past_limit_rad": over}
 
 
@@ -60,7 +60,7 @@ def full_speed_check(spec, worlds: int, steps: int = 500) -> dict:
         sim.step()
         over = max(over, float((sim.joint_q.abs() - spec.limit_upper).clamp(min=0).max()))
         finite = finite and bool(torch.isfinite(sim.joint_q).all())
-    return {"check": "full_speed", "solver": sim.solver_name, "substeps": sim.substeps, "steps": steps,
+    return {"check": "full_speed", "n": spec.n, "solver": sim.solver_name, "substeps": sim.substeps, "steps": steps,
             "finite": finite, "max_past_limit_rad": over, "max_target_rate": spec.max_target_rate}
 
 
@@ -71,6 +71,7 @@ def main():
     p.add_argument("--episodes", type=int, default=10000)
     p.add_argument("--worlds", type=int, default=1000)
     p.add_argument("--substeps", type=int, default=None, help="chain substeps (default: the spec's)")
+    p.add_argument("--folds", type=int, default=2, help="folds of the snake of the full-speed and episode checks")
     p.add_argument("--out", default=None, help="also write the results as a JSON list")
     args = p.parse_args()
     from modsnake_warp import SnakeSpec
@@ -78,7 +79,7 @@ def main():
 
     quiet_runtime()
 
-    spec = SnakeSpec(solver="chain", substeps=args.substeps)
+    spec = SnakeSpec(n=args.folds, solver="chain", substeps=args.substeps)
     results = []
     checks = [lambda s=s, sub=sub: energy_check(SnakeSpec(solver=s, substeps=sub))
               for s, sub in (("chain", None), ("chain", 4), ("chain", 10), ("mujoco", 4), ("mujoco", 10))]

@@ -9,7 +9,8 @@ For every ``--integrators`` x ``--folds`` x ``--substeps``:
   targets (a new one every 0.5 s, slewed as in training) against Newton's MuJoCo solver at 40 substeps (0.5 ms):
   max / RMS joint deviation [rad] and max tip deviation [mm]; MuJoCo at its default 4 substeps beside it.
 
-    python benchmarks/integrators.py [--integrators midpoint euler] [--folds 2 4 8] [--substeps 2 4 8] [--out FILE]
+    python benchmarks/integrators.py [--integrators theta midpoint euler] [--folds 2 4 8] [--substeps 2 4 8]
+        [--thetas 0.55 0.6 0.65] [--out FILE]
 """
 
 from __future__ import annotations
@@ -33,10 +34,12 @@ def deviation(q, tip, ref_q, ref_tip) -> dict:
 
 def main():
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
-    p.add_argument("--integrators", nargs="+", default=["midpoint", "euler"])
+    p.add_argument("--integrators", nargs="+", default=["theta", "midpoint", "euler"])
     p.add_argument("--folds", type=int, nargs="+", default=[2, 4, 8])
     p.add_argument("--substeps", type=int, nargs="+", default=[2, 4, 8])
     p.add_argument("--worlds", type=int, default=16)
+    p.add_argument("--thetas", type=float, nargs="+", default=None,
+                   help="the theta integrator's weights to run (default: the spec's); trajectory only if given")
     p.add_argument("--out", default=None, help="also write the results as a JSON list")
     args = p.parse_args()
     from modsnake_warp import SnakeSpec
@@ -56,13 +59,16 @@ def main():
         q, tip = trajectory(base.replace(solver="mujoco", substeps=4), args.worlds, 200, 25)
         emit({"check": "trajectory", "solver": "mujoco", "n": n, "substeps": 4, **deviation(q, tip, ref_q, ref_tip)})
         for integ in args.integrators:
-            for sub in args.substeps:
-                spec = base.replace(solver="chain", substeps=sub, integrator=integ)
-                q, tip = trajectory(spec, args.worlds, 200, 25)
-                emit({"check": "trajectory", "solver": "chain", "integrator": integ, "n": n, "substeps": sub,
-                      **deviation(q, tip, ref_q, ref_tip)})
-                for amplitude in (0.05, 0.5):
-                    emit(energy_check(spec, amplitude=amplitude, hanging=True))
+            thetas = (args.thetas or [base.integrator_theta]) if integ == "theta" else [base.integrator_theta]
+            for t in thetas:
+                for sub in args.substeps:
+                    spec = base.replace(solver="chain", substeps=sub, integrator=integ, integrator_theta=t)
+                    q, tip = trajectory(spec, args.worlds, 200, 25)
+                    emit({"check": "trajectory", "solver": "chain", "integrator": integ, "n": n, "substeps": sub,
+                          **({"theta": t} if integ == "theta" else {}), **deviation(q, tip, ref_q, ref_tip)})
+                    if args.thetas is None:
+                        for amplitude in (0.05, 0.5):
+                            emit(energy_check(spec, amplitude=amplitude, hanging=True))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=2)

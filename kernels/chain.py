@@ -9,14 +9,16 @@ one frame means the inward pass adds 6x6 inertias without any frame change.
 The PD drive, the passive joint spring/damper and an active limit spring/damper are integrated implicitly.
 With ``qd' = qd + dt qdd`` and ``q' = q + dt qd + c dt^2 qdd`` a joint-space force ``ke (q* - q_e) + kd (qd* -
 qd_e)`` evaluated on that step is linear in ``qdd``; its ``qdd`` slope moves to the diagonal of the mass matrix,
-which in the ABA is the joint's ``D_i`` term beside the armature: an implicit drive costs nothing extra. Two
-integrators: ``midpoint`` (c = 1/2, the drive at the step's midpoint: the trapezoidal rule on the stiff linear
-part, second order and A-stable; default) and ``euler`` (c = 1, the drive at the step's end: backward Euler on
-the drive, semi-implicit Euler on the rest, like MuJoCo's ``implicitfast``; first order, damps stiff modes).
-The limit spring always acts at the step's end (it must damp, not ring). Gravity, Coriolis forces and
-``joint_f`` are explicit, taken at the step's start. Measured against Newton's MuJoCo solver at 0.5 ms (2x6
-snake, 4 s of random targets): midpoint at 10 ms steps is within 8 mrad, Euler at 5 ms within 27 mrad, MuJoCo
-at its default 5 ms within 22 mrad of it (docs/benchmarks.md).
+which in the ABA is the joint's ``D_i`` term beside the armature: an implicit drive costs nothing extra. The
+integrators are the theta method on the drive and the positions: the drive acts at ``(1 - t) x + t x'`` and
+``q' = q + dt ((1 - t) qd + t qd')``, so ``c = t`` (``scheme = (t, t^2, t)``). ``t = 1/2`` (``midpoint``) is the
+trapezoidal rule on the stiff linear part, second order and A-stable but undamped: on 8 folds the coupled folds'
+stiff modes ring; ``t = 1`` (``euler``) is backward Euler on the drive, semi-implicit Euler on the rest, like MuJoCo's
+``implicitfast``: first order, damps stiff modes; ``theta`` (default ``t = 0.6``) damps them (``|R(inf)| = 2/3``)
+at a small first-order error. The limit spring always acts at the step's end (it must damp, not ring). Gravity,
+Coriolis forces and ``joint_f`` are explicit, taken at the step's start. Measured against Newton's MuJoCo solver
+at 0.5 ms, 4 s of random targets, RMS joint error on 2 / 4 / 8 folds: theta 0.6 at 5 substeps 2.2 / 2.7 / 5.2
+mrad, MuJoCo at its default 4 substeps 7.2 / 7.5 / 9.9 (docs/physics.md).
 """
 
 from __future__ import annotations

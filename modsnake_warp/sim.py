@@ -129,7 +129,8 @@ class Sim:
     def _make_solver(self):
         if self.solver_name == "chain":
             # All substeps inside one launch: step() below calls it once per control step.
-            return SolverChain(self.model, substeps=self.substeps, integrator=self.spec.integrator)
+            return SolverChain(self.model, substeps=self.substeps, integrator=self.spec.integrator,
+                               theta=self.spec.integrator_theta)
         if self.solver_name == "featherstone":
             # Tile GEMM and one mass-matrix update per control step: ~30x faster than the dense default.
             return newton.solvers.SolverFeatherstone(

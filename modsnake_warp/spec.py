@@ -17,7 +17,7 @@ from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
 #: The chain solver's integrators (modsnake_warp.physics.chain.SCHEMES).
-CHAIN_INTEGRATORS = ("midpoint", "euler")
+CHAIN_INTEGRATORS = ("theta", "midpoint", "euler")
 GAIN_PROFILES = ("uniform", "inertia_armature", "servo")
 #: Old names of gain profiles, read as today's (policy directories saved before the rename load unchanged).
 GAIN_PROFILE_ALIASES = {"inertia": "inertia_armature"}
@@ -31,9 +31,12 @@ SNAKE_VARIANTS = {
 AXES = ("x", "y", "z")
 DEFAULT_SUBSTEPS = {"featherstone": 10, "mujoco": 4, "chain": 2}
 # The chain solver with servo armature: the folds' coupled fast modes need shorter steps from 3 folds on
-# (measured against MuJoCo at 0.5 ms, 3x6, armature 0.05: 335 / 57 / 10 mrad at 2 / 4 / 8 substeps; MuJoCo at
-# its default 4: 30 mrad). The inertia profile is within the bound at 2 up to 4x6 (15.5 mrad; MuJoCo 22).
-CHAIN_SERVO_SUBSTEPS = 8
+# (midpoint, measured against MuJoCo at 0.5 ms, 3x6, armature 0.05: 335 / 57 / 10 mrad at 2 / 4 / 8 substeps;
+# MuJoCo at its default 4: 30 mrad). The theta integrator (0.6) damps those modes and is within MuJoCo's default
+# error on 2, 4 and 8 folds from 5 substeps on (docs/physics.md). Per integrator, so that a saved run that left
+# substeps at None keeps the substeps it trained with. The inertia profile is within the bound at 2 up to 4x6
+# (15.5 mrad; MuJoCo 22).
+CHAIN_SERVO_SUBSTEPS = {"theta": 5, "midpoint": 8, "euler": 8}
 #: Upper bounds a real run could want (a serpentine arm of up to 64 x 64 joints, a controller of up to 1 kHz);
 #: a value past them is a typo that would otherwise hang (control_hz=1e9: 2e9 steps per episode) or run out of
 #: memory. [-, -, -]
@@ -93,12 +96,16 @@ class SnakeSpec:
     gravity: bool = True  # gravity along world -z on or off
     gravity_compensation: bool = True  # feed-forward joint torques that hold the links' weight (as real arms do)
     solver: str = "auto"  # "chain" (ours) | "featherstone" | "mujoco" (Newton's) | "auto" (= chain)
-    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain (8 servo) [-]
-    integrator: str = "midpoint"  # the chain solver's: "midpoint" (trapezoid on the drive and the rest) or "euler"
-    #                               (backward Euler on the drive, symplectic Euler on the rest). At 8 substeps
-    #                               against MuJoCo at 0.5 ms, 4 s of random targets, RMS joint error 0.77 / 1.7 / 38
-    #                               mrad on 2 / 4 / 8 folds for midpoint, 5.2 / 5.4 / 6.8 for euler, 7.2 / 7.5 / 9.9
-    #                               for MuJoCo at its default 4 (docs/physics.md); other solvers ignore it
+    substeps: int | None = None  # physics substeps per control step; None = 10 featherstone, 4 mujoco, 2 chain
+    #                             (servo: 5 theta, 8 midpoint / euler) [-]
+    integrator: str = "theta"  # the chain solver's: "theta" (the drive and the positions weighted integrator_theta
+    #                            towards the step's end: L-stable enough to damp the coupled folds' stiff modes),
+    #                            "midpoint" (theta = 1/2, trapezoid) or "euler" (backward Euler on the drive,
+    #                            symplectic Euler on the rest). Against MuJoCo at 0.5 ms, 4 s of random targets, RMS
+    #                            joint error on 2 / 4 / 8 folds: theta 0.6 at 5 substeps 2.2 / 2.7 / 5.2 mrad,
+    #                            midpoint at 8 0.77 / 1.7 / 38, euler at 8 5.2 / 5.4 / 6.8, MuJoCo at its default 4
+    #                            7.2 / 7.5 / 9.9 (docs/physics.md); other solvers ignore it
+    integrator_theta: float = 0.6  # the "theta" integrator's weight of the step's end, 0.5 (midpoint) .. 1 (euler) [-]
     control_hz: float = 50.0  # control rate [Hz]
     graph_capture: bool = True  # capture one control step as a CUDA/CPU graph (needs an even substep count)
 
@@ -159,9 +166,10 @@ class SnakeSpec:
             raise SpecError(f"SnakeSpec.solver: got {self.solver!r}, allowed: {SOLVERS}")
         if self.integrator not in CHAIN_INTEGRATORS:
             raise SpecError(f"SnakeSpec.integrator: got {self.integrator!r}, allowed: {CHAIN_INTEGRATORS}")
+        v.in_range("SnakeSpec.integrator_theta", self.integrator_theta, 0.5, 1.0)
         if self.substeps is not None:
             v.int_in_range("SnakeSpec.substeps", self.substeps, 1, MAX_SUBSTEPS)
-            if self.graph_capture and self.substeps % 2 and self.solver != "chain":  # chain steps in place
+            if self.graph_capture and self.substeps % 2 and self.resolved_solver("cpu") != "chain":  # chain: in place
                 raise SpecError(
                     f"SnakeSpec.substeps: got {self.substeps}, allowed: an even number >= 2 while graph_capture "
                     "is on (the two state buffers must line up after a control step)"
@@ -188,12 +196,12 @@ class SnakeSpec:
 
     def resolved_substeps(self, device: str) -> int:
         """Substeps per control step for the solver used on ``device`` (the chain solver takes
-        ``CHAIN_SERVO_SUBSTEPS`` with the servo gain profile)."""
+        ``CHAIN_SERVO_SUBSTEPS[integrator]`` with the servo gain profile)."""
         if self.substeps is not None:
             return self.substeps
         solver = self.resolved_solver(device)
         if solver == "chain" and self.gain_profile == "servo":
-            return CHAIN_SERVO_SUBSTEPS
+            return CHAIN_SERVO_SUBSTEPS[self.integrator]
         return DEFAULT_SUBSTEPS[solver]
 
     @property
@@ -347,9 +355,10 @@ class SnakeSpec:
     @classmethod
     def from_saved(cls, d: dict) -> "SnakeSpec":
         """The snake a saved run trained on (its spec.json, written in full): every field must be there, except
-        ``integrator``: runs saved before it existed simulated "midpoint"."""
+        ``integrator``: runs saved before it existed simulated "midpoint" (and ``integrator_theta``, which only the
+        "theta" integrator reads, arrived with it)."""
         try:
-            saved = v.saved_fields(cls, d, "SnakeSpec", {"integrator": "midpoint"})
+            saved = v.saved_fields(cls, d, "SnakeSpec", {"integrator": "midpoint", "integrator_theta": 0.6})
         except ConfigError as e:
             raise SpecError(str(e)) from None
         return cls.from_dict(saved)

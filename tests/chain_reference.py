@@ -96,13 +96,13 @@ class ChainReference:
         return np.linalg.solve(M, tau + self.gravity_force(q, g) - self.bias(q, qd))
 
 
-def drive_terms(q, qd, dt, target_q, target_qd, joint_f, ke, kd, lower, upper, limit_ke, limit_kd, midpoint=True):
+def drive_terms(q, qd, dt, target_q, target_qd, joint_f, ke, kd, lower, upper, limit_ke, limit_kd, theta=0.5):
     """(explicit torque [n], diagonal [n]) of the PD drive and limit springs, implicit over ``dt`` (no passive
-    spring/damper). With ``q' = q + dt qd + c dt^2 qdd`` and ``qd' = qd + dt qdd`` (c = 1/2 midpoint, 1 Euler),
-    the drive acts at the step's midpoint ((q + q') / 2, (qd + qd') / 2) or its end (q', qd'); the limit spring
-    at its end. Each force is split into its qdd-free part and its qdd slope."""
-    c = 0.5 if midpoint else 1.0
-    w = 0.5 if midpoint else 1.0  # where in the step the drive acts
+    spring/damper). With ``q' = q + dt ((1 - theta) qd + theta qd')`` and ``qd' = qd + dt qdd`` (theta = 1/2
+    midpoint, 1 Euler), the drive acts at ``(1 - theta) x + theta x'`` of the step's start and end, the limit
+    spring at its end. Each force is split into its qdd-free part and its qdd slope."""
+    c = theta  # q' = q + dt qd + c dt^2 qdd
+    w = theta  # where in the step the drive acts
     # drive at q + w (q' - q) = q + w dt qd + w c dt^2 qdd, qd + w dt qdd
     tau = joint_f + ke * (target_q - (q + w * dt * qd)) + kd * (target_qd - qd)
     diag = w * c * dt * dt * ke + w * dt * kd

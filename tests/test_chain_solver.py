@@ -60,8 +60,11 @@ def random_inputs(rng, model, spread: float = 1.3):
     }
 
 
+THETA = {"midpoint": 0.5, "euler": 1.0, "theta": 0.6}  # each integrator's weight of the step's end
+
+
 def kernel_qdd(model, inputs, dt, integrator="midpoint"):
-    solver = SolverChain(model, substeps=1, integrator=integrator)
+    solver = SolverChain(model, substeps=1, integrator=integrator, theta=THETA["theta"])
     state, control = model.state(), model.control()
     state.joint_q.assign(inputs["q"])
     state.joint_qd.assign(inputs["qd"])
@@ -85,13 +88,13 @@ def reference_qdd(model, inputs, dt, integrator="midpoint"):
         tau, diag = drive_terms(
             f64["q"][js], f64["qd"][js], dt, f64["target_q"][js], f64["target_qd"][js], f64["joint_f"][js],
             params["target_ke"][js], params["target_kd"][js], params["limit_lower"][js], params["limit_upper"][js],
-            params["limit_ke"][js], params["limit_kd"][js], midpoint=integrator == "midpoint",
+            params["limit_ke"][js], params["limit_kd"][js], theta=THETA[integrator],
         )
         out[js] = ref.qdd(f64["q"][js], f64["qd"][js], tau, g, diag)
     return out
 
 
-@pytest.mark.parametrize("dt,integrator", [(0.0, "midpoint"), (0.005, "midpoint"), (0.005, "euler")])
+@pytest.mark.parametrize("dt,integrator", [(0.0, "midpoint"), (0.005, "midpoint"), (0.005, "euler"), (0.005, "theta")])
 def test_accelerations_match_lagrangian_reference_on_random_chains(device, dt, integrator):
     rng = np.random.default_rng(1)
     model = random_chain_model(rng, links=7, worlds=3, device=device)
@@ -112,13 +115,14 @@ def test_accelerations_match_reference_on_the_snake(device, gain_profile):
         assert_allclose(got, want, rtol=1e-4, atol=1e-4 * np.abs(want).max())
 
 
-def test_step_is_semi_implicit_euler_and_writes_newton_body_frames(device):
+@pytest.mark.parametrize("integrator", ["midpoint", "euler", "theta"])
+def test_step_is_the_theta_method_and_writes_newton_body_frames(device, integrator):
     rng = np.random.default_rng(3)
     model = random_chain_model(rng, links=5, worlds=2, device=device)
     inputs = random_inputs(rng, model)
     dt = 0.004
-    qdd = reference_qdd(model, inputs, dt)
-    solver = SolverChain(model, substeps=1)
+    qdd = reference_qdd(model, inputs, dt, integrator)
+    solver = SolverChain(model, substeps=1, integrator=integrator, theta=THETA["theta"])
     s_in, s_out, control = model.state(), model.state(), model.control()
     s_in.joint_q.assign(inputs["q"])
     s_in.joint_qd.assign(inputs["qd"])
@@ -128,8 +132,8 @@ def test_step_is_semi_implicit_euler_and_writes_newton_body_frames(device):
     solver.step(s_in, s_out, control, None, dt)
     qd_new = inputs["qd"] + dt * qdd
     assert_allclose(s_out.joint_qd.numpy(), qd_new, rtol=1e-4, atol=1e-5)
-    # implicit midpoint: q' = q + dt (qd + qd') / 2
-    assert_allclose(s_out.joint_q.numpy(), inputs["q"] + 0.5 * dt * (inputs["qd"] + qd_new), rtol=1e-5, atol=1e-6)
+    t = THETA[integrator]  # q' = q + dt ((1 - t) qd + t qd'): t = 1/2 the trapezoid, 1 symplectic Euler
+    assert_allclose(s_out.joint_q.numpy(), inputs["q"] + dt * ((1 - t) * inputs["qd"] + t * qd_new), rtol=1e-5, atol=1e-6)
     fk = model.state()
     newton.eval_fk(model, s_out.joint_q, s_out.joint_qd, fk)
     assert_allclose(s_out.body_q.numpy(), fk.body_q.numpy(), atol=2e-6)
@@ -232,7 +236,8 @@ def test_refuses_models_that_are_not_serial_revolute_chains():
 def test_spec_accepts_chain_and_odd_substeps():
     spec = SnakeSpec(solver="chain", substeps=3)
     assert spec.resolved_solver("cpu") == "chain" and spec.resolved_substeps("cpu") == 3
-    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 8  # servo armature: the coupled folds
+    assert SnakeSpec(solver="chain").resolved_substeps("cpu") == 5  # servo armature, theta: the coupled folds
+    assert SnakeSpec(solver="chain", integrator="midpoint").resolved_substeps("cpu") == 8  # saved runs keep theirs
     assert SnakeSpec.variant("inertia_armature", solver="chain").resolved_substeps("cpu") == 2
     sim = Sim(spec, 1, "cpu")
     sim.step()
@@ -242,8 +247,8 @@ def test_spec_accepts_chain_and_odd_substeps():
 def test_default_substeps_follow_a_second_solvers_trajectory():
     """Against Newton's MuJoCo solver at 0.5 ms (an independent implementation), 1 s of random targets on the
     default 2-fold servo snake: the chain solver at its default substeps stays within what docs/physics.md
-    measured over 4 s (4 mrad max), with margin. Running 1 of its 8 substeps (each dt/8) fails this test and passes
-    every other test in this file (checked): only a trajectory against a second solver sees it."""
+    measured over 4 s (10 mrad max, theta at 5 substeps; 7 mrad here), with margin. Running 1 of its 5 substeps
+    (each dt/5) fails this test (27 mrad) and the two single-joint oscillator tests, and passes the rest (checked)."""
     from modsnake_warp.bench.checks import trajectory
 
     spec = SnakeSpec(n=2)
@@ -303,29 +308,32 @@ def test_a_target_past_the_limit_settles_where_drive_and_limit_spring_balance():
     assert abs(float(state.joint_qd.numpy()[0])) < 1e-3
 
 
+def spring_joint_model(kv):
+    """One box link on a passive joint spring (ks 2, rest 0.5 rad) and damper ``kv`` about its own centre, no drive,
+    gravity off; start at q = 0."""
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    link = b.add_link()
+    b.add_shape_box(link, hx=0.1, hy=0.02, hz=0.02,
+                    cfg=newton.ModelBuilder.ShapeConfig(density=1000.0, has_shape_collision=False))
+    j = b.add_joint_revolute(parent=-1, child=link, axis=wp.vec3(0.0, 0.0, 1.0), target_ke=0.0, target_kd=0.0,
+                             armature=0.001, limit_lower=-10.0, limit_upper=10.0)
+    b.add_articulation([j])
+    model = b.finalize(device="cpu")
+    model.joint_stiffness.assign(np.array([2.0], dtype=np.float32))
+    model.joint_damping.assign(np.array([kv], dtype=np.float32))
+    model.joint_rest_q.assign(np.array([0.5], dtype=np.float32))
+    return model
+
+
 def test_the_passive_joint_spring_and_damper_against_an_oscillator():
     """Newton's joint_stiffness / joint_damping / joint_rest_q (no drive, gravity off) on one box link about its
     own centre: undamped, the joint swings about rest_q with period 2 pi sqrt((I_zz + armature) / ks) (I_zz of a
     box, m (a^2 + b^2) / 3 for half-extents a, b); damped, it settles at rest_q."""
-    def one_joint(kv):
-        b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
-        link = b.add_link()
-        b.add_shape_box(link, hx=0.1, hy=0.02, hz=0.02,
-                        cfg=newton.ModelBuilder.ShapeConfig(density=1000.0, has_shape_collision=False))
-        j = b.add_joint_revolute(parent=-1, child=link, axis=wp.vec3(0.0, 0.0, 1.0), target_ke=0.0, target_kd=0.0,
-                                 armature=0.001, limit_lower=-10.0, limit_upper=10.0)
-        b.add_articulation([j])
-        model = b.finalize(device="cpu")
-        model.joint_stiffness.assign(np.array([2.0], dtype=np.float32))
-        model.joint_damping.assign(np.array([kv], dtype=np.float32))
-        model.joint_rest_q.assign(np.array([0.5], dtype=np.float32))
-        return model
-
-    model = one_joint(0.0)
+    model = spring_joint_model(0.0)
     m = float(model.body_mass.numpy()[0])
     inertia = m * (0.1**2 + 0.02**2) / 3.0 + 0.001
     period = 2.0 * math.pi * math.sqrt(inertia / 2.0)
-    solver = SolverChain(model, substeps=8)
+    solver = SolverChain(model, substeps=8, integrator="midpoint")  # undamped: the period is the spring's
     state, control = model.state(), model.control()
     dt = 0.02
     qs = []
@@ -337,8 +345,40 @@ def test_the_passive_joint_spring_and_damper_against_an_oscillator():
     got = (ups[-1] - ups[0]) * dt / (len(ups) - 1)
     assert abs(got / period - 1.0) < 0.01, (got, period)
     assert 0.45 < -x.min() < 0.55  # it swings about rest_q with the start's amplitude (0.5), not decaying
-    model = one_joint(0.05)
+    model = spring_joint_model(0.05)
     solver, state = SolverChain(model, substeps=8), model.state()
     for _ in range(400):
         solver.step(state, state, model.control(), None, dt)
     assert abs(float(state.joint_q.numpy()[0]) - 0.5) < 1e-3
+
+
+def test_the_default_integrator_loses_energy_on_an_oscillator_as_the_theta_method_does():
+    """The passive spring of ``spring_joint_model`` at the default integrator and substeps, 3 periods, against a
+    NumPy loop of the theta method on the linear oscillator x'' = -w^2 x (drive at (1 - t) x + t x', x' = x +
+    h ((1 - t) v + t v')): the same trajectory, and energy that never grows (midpoint keeps it: checked beside)."""
+    spec = SnakeSpec()
+    for integrator, t in (("theta", spec.integrator_theta), ("midpoint", 0.5)):
+        model = spring_joint_model(0.0)
+        m = float(model.body_mass.numpy()[0])
+        inertia = m * (0.1**2 + 0.02**2) / 3.0 + 0.001
+        w2 = 2.0 / inertia
+        sub = spec.resolved_substeps("cpu") if integrator == "theta" else 8
+        solver = SolverChain(model, substeps=sub, integrator=integrator, theta=t)
+        state, control = model.state(), model.control()
+        dt, h = 0.02, 0.02 / sub
+        x, v = -0.5, 0.0  # about rest_q = 0.5
+        got, want, energy = [], [], []
+        for _ in range(int(3 * 2.0 * math.pi / math.sqrt(w2) / dt) + 1):
+            solver.step(state, state, control, None, dt)
+            got.append(float(state.joint_q.numpy()[0]) - 0.5)
+            for _s in range(sub):
+                a = -w2 * (x + t * h * v) / (1.0 + t * t * h * h * w2)
+                x, v = x + h * v + t * h * h * a, v + h * a
+            want.append(x)
+            energy.append(0.5 * v * v + 0.5 * w2 * x * x)
+        assert_allclose(got, want, atol=2e-3)
+        ratio = energy[-1] / energy[0]
+        if integrator == "theta":
+            assert ratio < 0.999 and all(b <= a * (1 + 1e-9) for a, b in zip(energy, energy[1:]))
+        else:
+            assert abs(ratio - 1.0) < 1e-3

@@ -263,20 +263,23 @@ def test_the_integrator_is_a_spec_field_that_reaches_the_chain_solver():
     from modsnake_warp import SpecError
     from modsnake_warp.sim import Sim
 
-    with pytest.raises(SpecError, match=r"SnakeSpec.integrator: got 'rk4', allowed: \('midpoint', 'euler'\)"):
+    with pytest.raises(SpecError, match=r"SnakeSpec.integrator: got 'rk4', allowed: \('theta', 'midpoint', 'euler'\)"):
         SnakeSpec(integrator="rk4")
-    for name in ("midpoint", "euler"):
+    for name in ("theta", "midpoint", "euler"):
         assert getattr(Sim(SnakeSpec(n=1, integrator=name), 1, "cpu").solver, "integrator") == name
+    solver = Sim(SnakeSpec(n=1, integrator_theta=0.7), 1, "cpu").solver
+    assert getattr(solver, "scheme") == pytest.approx((0.7, 0.49, 0.7))  # the weight reaches the kernel's scheme
     # a spec.json from before the field existed simulated midpoint
     old = SnakeSpec(integrator="euler").to_dict()
     old.pop("integrator")
     assert SnakeSpec.from_saved(old).integrator == "midpoint"
-    two = [Sim(SnakeSpec(n=2, integrator=name), 2, "cpu") for name in ("midpoint", "euler")]
-    for sim in two:
+    three = [Sim(SnakeSpec(n=2, integrator=name, substeps=5), 2, "cpu") for name in ("theta", "midpoint", "euler")]
+    for sim in three:
         sim.command.fill_(0.5)
         for _ in range(5):
             sim.step()
-    assert not torch.allclose(two[0].joint_q, two[1].joint_q)  # the two schemes step differently
+    for a, b in ((0, 1), (0, 2), (1, 2)):  # the three schemes step differently
+        assert not torch.allclose(three[a].joint_q, three[b].joint_q)
 
 
 def test_every_sub_command_says_what_it_does():

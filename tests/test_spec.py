@@ -12,7 +12,7 @@ def test_defaults():
     assert s.armature == 0.05 and s.gain_profile == "servo" and s.control_hz == 50.0
     assert s.resolved_solver("cpu") == "chain" and s.resolved_solver("cuda:0") == "chain"
     assert s.replace(solver="featherstone").resolved_solver("cpu") == "featherstone"
-    assert s.resolved_substeps("cpu") == 8 and s.resolved_substeps("cuda:0") == 8  # coupled folds: short steps
+    assert s.resolved_substeps("cpu") == 5 and s.resolved_substeps("cuda:0") == 5  # coupled folds: short steps
     assert s.replace(solver="featherstone").resolved_substeps("cpu") == 10
     assert s.replace(solver="mujoco").resolved_substeps("cuda:0") == 4
     assert s.replace(gain_profile="inertia_armature").resolved_substeps("cpu") == 2
@@ -48,7 +48,10 @@ def test_defaults():
         ({"solver": "xpbd"}, "solver", "'featherstone'"),
         ({"substeps": 0}, "substeps", "[1, 1000]"),
         ({"substeps": 10**6}, "substeps", "[1, 1000]"),
-        ({"substeps": 5}, "substeps", "even"),
+        ({"substeps": 5, "solver": "mujoco"}, "substeps", "even"),
+        ({"integrator": "rk4"}, "integrator", "'theta'"),
+        ({"integrator_theta": 0.4}, "integrator_theta", "[0.5, 1]"),
+        ({"integrator_theta": 1.5}, "integrator_theta", "[0.5, 1]"),
         ({"control_hz": 0.0}, "control_hz", "> 0"),
         # Upper bounds: a typo fails at once instead of hanging (control_hz=1e9: 2e9 steps per episode).
         ({"control_hz": 1e9}, "control_hz", "<= 1000"),
@@ -66,8 +69,9 @@ def test_bad_values_name_field_and_range(changes, field, allowed):
     assert "\n" not in msg
 
 
-def test_odd_substeps_allowed_without_capture():
-    assert SnakeSpec(substeps=5, graph_capture=False).resolved_substeps("cpu") == 5
+def test_odd_substeps_allowed_without_capture_or_with_the_chain_solver():
+    assert SnakeSpec(substeps=5, graph_capture=False, solver="mujoco").resolved_substeps("cpu") == 5
+    assert SnakeSpec(substeps=5).resolved_substeps("cpu") == 5  # "auto" is the chain solver: it steps in place
 
 
 def test_round_trip_and_unknown_key():

@@ -11,7 +11,8 @@
 #            would pull to mid-range) and layer 2 on 4 folds ($IT_G4 iterations);
 #   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps;
 #   cmpN     with CMP="N:BUDGET ...": `modsnake compare --folds N --methods reuse_pretrained flat` over $PIPE, seed 0,
-#            held-out curves every $EVC steps (the steps-to-90 % figure on the task's current episode length).
+#            held-out curves every $EVC steps (the steps-to-90 % figure on the task's current episode length);
+#            seeds $CSEEDS, $CJOBS runs of each comparison at once.
 # Run in the background:  setsid nohup bash benchmarks/gpu/long_stacks.sh > /tmp/ls.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/ls`. Expects the wheels installed in /tmp/site (compare.sh).
 # Parts are skipped with BW="" (bench), FSEEDS="" (lever 1), B36=0 (flat36), GN="" (layer 2 over $PIPE).
@@ -25,7 +26,7 @@ SEEDS=${SEEDS:-0 1 2}; BW=${BW-4096 16384 65536}; GN=${GN-6 8}
 # GSET: extra flags of every layer-2 run (e.g. "--set reuse.plan_chord=0.45"), GTAG names them in the run dirs;
 # GSET2 / GTAG2 / SEEDS2: a second set of layer-2 runs beside the first (none unless GTAG2 is set)
 GSET=${GSET:-}; GTAG=${GTAG:-}; GSET2=${GSET2:-}; GTAG2=${GTAG2:-}; SEEDS2=${SEEDS2:-$SEEDS}; FSEEDS=${FSEEDS-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
-CMP=${CMP:-}; EVC=${EVC:-2000000}
+CMP=${CMP:-}; EVC=${EVC:-2000000}; CJOBS=${CJOBS:-2}; CSEEDS=${CSEEDS:-0}
 PIPE=${PIPE:-$REPO/runs/pipe_local}
 mkdir -p "$R"
 R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
@@ -80,7 +81,8 @@ for s in $FSEEDS; do
 done
 for c in $CMP; do
   job "cmp${c%%:*}" 1800 $M compare --folds "${c%%:*}" --methods reuse_pretrained flat --local "$PIPE" \
-    --budget "${c#*:}" --eval-every "$EVC" --seeds 0 --device "$DEV" --num-envs "$W" --out "$R/cmp${c%%:*}" &
+    --budget "${c#*:}" --eval-every "$EVC" --seeds $CSEEDS --jobs "$CJOBS" --device "$DEV" --num-envs "$W" \
+    --out "$R/cmp${c%%:*}" &
 done
 [ "$B36" != 0 ] && job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
   --num-envs "$W" --out "$R/flat36" &

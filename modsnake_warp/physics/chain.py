@@ -11,13 +11,22 @@ from ..spec import CHAIN_INTEGRATORS
 
 # Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
 # Integrator name -> (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
-# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py).
+# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py). All three are the theta method on the drive,
+# q' = q + dt ((1 - t) qd + t qd') with the drive at (1 - t) x + t x' (a1 = c2 = t, a2 = t^2); "theta" takes t
+# from the solver's ``theta``.
 SCHEMES = {
-    "midpoint": (0.5, 0.25, 0.5),  # trapezoid on the drive and the positions: second order on the drive
-    "euler": (1.0, 1.0, 1.0),  # backward Euler on the drive, symplectic Euler on the rest
+    "theta": None,  # (t, t^2, t): t > 1/2 damps stiff modes (|R(inf)| = (1 - t) / t), first order in (t - 1/2)
+    "midpoint": (0.5, 0.25, 0.5),  # t = 1/2, trapezoid on the drive and the positions: second order, no damping
+    "euler": (1.0, 1.0, 1.0),  # t = 1, backward Euler on the drive, symplectic Euler on the rest
 }
 INTEGRATORS = tuple(SCHEMES)
 assert INTEGRATORS == CHAIN_INTEGRATORS, "SnakeSpec.integrator's choices must be the schemes here"
+
+
+def scheme(integrator: str, theta: float) -> tuple[float, float, float]:
+    """The kernel's (a1, a2, c2) of ``integrator`` (``theta`` is read by ``"theta"`` only)."""
+    fixed = SCHEMES[integrator]
+    return fixed if fixed is not None else (theta, theta * theta, theta)
 _UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
 
 
@@ -41,16 +50,21 @@ class SolverChain:
         model: the Newton model.
         substeps: integration steps per :meth:`step` call [-]; 2 at 50 Hz control (10 ms) is within 8 mrad of
             Newton's MuJoCo solver at 0.5 ms on the 2x6 snake (measured; MuJoCo at its default 5 ms: 22 mrad).
-        integrator: ``"midpoint"`` (trapezoidal on the drive, second order) or ``"euler"`` (backward Euler on
-            the drive, first order).
+        integrator: ``"theta"`` (the theta method on the drive and the positions, weight ``theta`` on the step's
+            end), ``"midpoint"`` (theta = 1/2: trapezoidal, second order, undamped) or ``"euler"`` (theta = 1:
+            backward Euler on the drive, first order).
+        theta: the ``"theta"`` integrator's weight, in [0.5, 1] [-].
     """
 
-    def __init__(self, model: newton.Model, substeps: int = 2, integrator: str = "midpoint"):
+    def __init__(self, model: newton.Model, substeps: int = 2, integrator: str = "theta", theta: float = 0.6):
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"SolverChain.substeps: got {substeps!r}, allowed: an integer >= 1")
         if integrator not in INTEGRATORS:
             raise ValueError(f"SolverChain.integrator: got {integrator!r}, allowed: {INTEGRATORS}")
+        if not 0.5 <= theta <= 1.0:
+            raise ValueError(f"SolverChain.theta: got {theta!r}, allowed: [0.5, 1]")
         self.integrator = integrator
+        self.scheme = scheme(integrator, float(theta))
         self.model = model
         self.substeps = substeps
         self.device = model.device
@@ -128,7 +142,7 @@ class SolverChain:
             scratch=self.scratch,
             substeps=substeps,
             dt=dt,
-            scheme=SCHEMES[self.integrator],
+            scheme=self.scheme,
             joint_q_in=state_in.joint_q,
             joint_qd_in=state_in.joint_qd,
             joint_target_q=control.joint_target_q,
