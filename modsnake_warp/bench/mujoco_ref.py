@@ -1,10 +1,12 @@
 """The CPU reference: the same chain in plain MuJoCo (the C library), stepped by ``mujoco.rollout``.
 
 The MJCF is written from the spec: capsule geoms with ``fromto`` and ``density`` (MuJoCo derives the same masses
-and inertias), the same hinge axes, ranges and armature, ``<position>`` actuators with kp = target_ke and
-kv = target_kd, gravity on, contacts off, integrator ``implicitfast`` (what Newton's SolverMuJoCo uses), body
-``gravcomp`` in place of our feed-forward torques, and timestep = control_dt / 4, so one control step is 4
-physics steps as on Newton's MuJoCo path.
+and inertias), the same hinge axes and ranges, every joint's own armature and ``<position>`` actuator gains
+(kp, kv) from ``SnakeSpec.joint_gains`` (what the Newton model gets: the servo profile scales ke / kd per joint,
+inertia_armature the armature too), gravity on, contacts off, integrator ``implicitfast`` (what Newton's
+SolverMuJoCo uses), body ``gravcomp`` in place of our feed-forward torques, and timestep = control_dt / 4, so
+one control step is 4 physics steps as on Newton's MuJoCo path (tests/test_bench.py checks it joint by joint
+against the Newton model).
 """
 
 # pyright: reportAttributeAccessIssue=false
@@ -37,18 +39,20 @@ def snake_mjcf(spec) -> str:
     gravcomp = 1 if spec.gravity and spec.gravity_compensation else 0
     axis = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
     bodies, actuators = [], []
+    gains = spec.joint_gains()
     for j in range(spec.dof):
+        ke, kd, armature = gains[j]
         name = f"fold{j // spec.k}_joint{j % spec.k}"
         frame = f'pos="{px} {py} {pz}" quat="{qw} {qx} {qy} {qz}"' if j == 0 else f'pos="{L} 0 0"'
         bodies.append(
             f'<body name="link{j}" {frame} gravcomp="{gravcomp}">'
             f'<joint name="{name}" type="hinge" axis="{axis[spec.axis_of(j % spec.k)]}" limited="true" '
-            f'range="{spec.limit_lower} {spec.limit_upper}" armature="{spec.armature}"/>'
+            f'range="{spec.limit_lower} {spec.limit_upper}" armature="{armature!r}"/>'
             f'<geom type="capsule" fromto="0 0 0 {L} 0 0" size="{r}" density="{spec.link_density}" '
             'contype="0" conaffinity="0"/>'
         )
         actuators.append(
-            f'<position joint="{name}" kp="{spec.target_ke}" kv="{spec.target_kd}" ctrllimited="true" '
+            f'<position joint="{name}" kp="{ke!r}" kv="{kd!r}" ctrllimited="true" '
             f'ctrlrange="{spec.target_low} {spec.target_high}"/>'
         )
     return (
