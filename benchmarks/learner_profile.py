@@ -6,6 +6,7 @@ during the update only (the env is idle then: one process steps its worlds, or P
 the next action), and reports collect / update seconds per iteration and the update's share.
 
     python benchmarks/learner_profile.py [--stage local] [--num-envs 1024] [--iterations 6] [--update-threads 2]
+        [--set runner.algorithm.num_learning_epochs=3 ...] [--out FILE]
 """
 
 from __future__ import annotations
@@ -23,15 +24,18 @@ def main():
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--iterations", type=int, default=6)
     p.add_argument("--update-threads", type=int, nargs="+", default=[2])
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a preset override, as train's --set (e.g. runner.algorithm.num_learning_epochs=3)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     from modsnake_warp.runtime import quiet_runtime
 
     quiet_runtime()
+    from modsnake_warp.runtime import parse_sets
     from modsnake_warp.train.driver import make_env, resolve_preset, stage_spec
     from modsnake_warp.train.ppo import PPOTrainer
 
-    preset = resolve_preset(args.stage, {"num_envs": args.num_envs})
+    preset = resolve_preset(args.stage, {**parse_sets(args.set), "num_envs": args.num_envs})
     spec = stage_spec(args.stage, preset)
     from modsnake_warp.envs import ReachConfig
 

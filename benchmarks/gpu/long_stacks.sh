@@ -12,7 +12,11 @@
 #   flat36   flat PPO on 6 folds (36 DOF), seed 0, $B36 env steps, held-out curve every $EV36 steps;
 #   cmpN     with CMP="N:BUDGET ...": `modsnake compare --folds N --methods reuse_pretrained flat` over $PIPE, seed 0,
 #            held-out curves every $EVC steps (the steps-to-90 % figure on the task's current episode length);
-#            seeds $CSEEDS, $CJOBS runs of each comparison at once.
+#            seeds $CSEEDS, $CJOBS runs of each comparison at once;
+#   learner  with LRUNS="e5 e3 h128 ...": layer 1 at the CPU pipeline's size ($LW worlds, $IT_LL iterations,
+#            validation every 25) for seeds $LSEEDS and each variant: eN = N PPO epochs, bN = N mini-batches,
+#            hN = [N, N] actor and critic (issue #24: does a cheaper update keep the fold's validation success?
+#            chosen on validation, across seeds).
 # Run in the background:  setsid nohup bash benchmarks/gpu/long_stacks.sh > /tmp/ls.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/ls`. Expects the wheels installed in /tmp/site (compare.sh).
 # Parts are skipped with BW="" (bench), FSEEDS="" (lever 1), B36=0 (flat36), GN="" (layer 2 over $PIPE).
@@ -26,6 +30,7 @@ SEEDS=${SEEDS:-0 1 2}; BW=${BW-4096 16384 65536}; GN=${GN-6 8}
 # GSET: extra flags of every layer-2 run (e.g. "--set reuse.plan_chord=0.45"), GTAG names them in the run dirs;
 # GSET2 / GTAG2 / SEEDS2: a second set of layer-2 runs beside the first (none unless GTAG2 is set)
 GSET=${GSET:-}; GTAG=${GTAG:-}; GSET2=${GSET2:-}; GTAG2=${GTAG2:-}; SEEDS2=${SEEDS2:-$SEEDS}; FSEEDS=${FSEEDS-0 1}; B36=${B36:-60000000}; EV36=${EV36:-4000000}
+LRUNS=${LRUNS:-}; LSEEDS=${LSEEDS:-0 1 2}; LW=${LW:-1024}; IT_LL=${IT_LL:-300}
 CMP=${CMP:-}; EVC=${EVC:-2000000}; CJOBS=${CJOBS:-2}; CSEEDS=${CSEEDS:-0}
 PIPE=${PIPE:-$REPO/runs/pipe_local}
 mkdir -p "$R"
@@ -78,6 +83,19 @@ layer2 "$GTAG" "$SEEDS" "$GSET"
 for s in $FSEEDS; do
   fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
   fold "delta_s$s" "$s" 0.2 &
+done
+for v in $LRUNS; do
+  case $v in
+    e*) flags="--set runner.algorithm.num_learning_epochs=${v#e}" ;;
+    b*) flags="--set runner.algorithm.num_mini_batches=${v#b}" ;;
+    h*) flags="--set runner.actor.hidden_dims=[${v#h},${v#h}] --set runner.critic.hidden_dims=[${v#h},${v#h}]" ;;
+    *) echo "LRUNS: unknown variant $v" >> "$R/status"; continue ;;
+  esac
+  for s in $LSEEDS; do
+    # shellcheck disable=SC2086
+    job "l_${v}_s$s" 1800 $M train local --device "$DEV" --num-envs "$LW" --iterations "$IT_LL" --seed "$s" \
+      $flags --out "$R/l_${v}_s$s" &
+  done
 done
 for c in $CMP; do
   job "cmp${c%%:*}" 1800 $M compare --folds "${c%%:*}" --methods reuse_pretrained flat --local "$PIPE" \
