@@ -100,14 +100,14 @@ def test_plain_mujoco_mjcf_is_the_newton_model_joint_by_joint(variant):
     m = mujoco.MjModel.from_xml_string(snake_mjcf(spec))
     model = build_model(spec, 1, "cpu")
     assert m.njnt == model.joint_count == spec.dof and m.nu == spec.dof
-    tol = {"rtol": 1e-5}
-    np.testing.assert_allclose(m.dof_armature, model.joint_armature.numpy(), **tol)
-    np.testing.assert_allclose(m.actuator_gainprm[:, 0], model.joint_target_ke.numpy(), **tol)  # kp
-    np.testing.assert_allclose(-m.actuator_biasprm[:, 2], model.joint_target_kd.numpy(), **tol)  # kv
+    np.testing.assert_allclose(m.dof_armature, model.joint_armature.numpy(), rtol=1e-5)
+    np.testing.assert_allclose(m.actuator_gainprm[:, 0], model.joint_target_ke.numpy(), rtol=1e-5)  # kp
+    np.testing.assert_allclose(-m.actuator_biasprm[:, 2], model.joint_target_kd.numpy(), rtol=1e-5)  # kv
     assert len(set(np.round(m.actuator_gainprm[:, 0], 6))) > 1  # the servo profile's gains differ per joint
-    np.testing.assert_allclose(m.jnt_range, np.stack([model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()], 1), **tol)
+    limits = np.stack([model.joint_limit_lower.numpy(), model.joint_limit_upper.numpy()], 1)
+    np.testing.assert_allclose(m.jnt_range, limits, rtol=1e-5)
     axes = model.joint_axis.numpy()
     np.testing.assert_allclose(m.jnt_axis, axes, atol=1e-6)  # both in the child link's frame along +x
-    np.testing.assert_allclose(m.body_mass[1:], model.body_mass.numpy(), **tol)
+    np.testing.assert_allclose(m.body_mass[1:], model.body_mass.numpy(), rtol=1e-5)
     newton_principal = np.sort(np.linalg.eigvalsh(model.body_inertia.numpy().astype(np.float64)), axis=1)
     np.testing.assert_allclose(np.sort(m.body_inertia[1:], axis=1), newton_principal, rtol=1e-4)
