@@ -16,7 +16,7 @@ from . import validate as v
 from .validate import ConfigError
 
 SOLVERS = ("auto", "featherstone", "mujoco", "chain")
-#: The chain solver's integrators (modsnake_warp.physics.chain.SCHEMES).
+#: The chain solver's integrators (modsnake_warp.physics.chain.STEP_WEIGHTS).
 CHAIN_INTEGRATORS = ("theta", "midpoint", "euler")
 GAIN_PROFILES = ("uniform", "inertia_armature", "servo")
 #: Old names of gain profiles, read as today's (policy directories saved before the rename load unchanged).

@@ -9,24 +9,27 @@ import warp as wp
 from ..kernels.chain import ChainScratch, launch_step_chains
 from ..spec import CHAIN_INTEGRATORS
 
-# Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
-# Integrator name -> (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
-# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py). All three are the theta method on the drive,
-# q' = q + dt ((1 - t) qd + t qd') with the drive at (1 - t) x + t x' (a1 = c2 = t, a2 = t^2); "theta" takes t
-# from the solver's ``theta``.
-SCHEMES = {
-    "theta": None,  # (t, t^2, t): t > 1/2 damps stiff modes (|R(inf)| = (1 - t) / t), first order in (t - 1/2)
-    "midpoint": (0.5, 0.25, 0.5),  # t = 1/2, trapezoid on the drive and the positions: second order, no damping
-    "euler": (1.0, 1.0, 1.0),  # t = 1, backward Euler on the drive, symplectic Euler on the rest
+# The kernel's scheme (a1, a2, c2): the drive acts at q + a1 dt qd + a2 dt^2 qdd with velocity qd + a1 dt qdd, and
+# the step moves q' = q + dt qd + c2 dt^2 qdd (see kernels/chain.py). Every integrator is the theta method on the
+# drive, q' = q + dt ((1 - t) qd + t qd') with the drive at (1 - t) x + t x', so (a1, a2, c2) = (t, t^2, t) and an
+# integrator is its weight t of the step's end (None: the solver's ``theta``).
+STEP_WEIGHTS = {
+    "theta": None,  # t > 1/2 damps stiff modes (|R(inf)| = (1 - t) / t), first order in (t - 1/2)
+    "midpoint": 0.5,  # trapezoid on the drive and the positions: second order, no damping
+    "euler": 1.0,  # backward Euler on the drive, symplectic Euler on the rest
 }
-INTEGRATORS = tuple(SCHEMES)
-assert INTEGRATORS == CHAIN_INTEGRATORS, "SnakeSpec.integrator's choices must be the schemes here"
+INTEGRATORS = tuple(STEP_WEIGHTS)
+assert INTEGRATORS == CHAIN_INTEGRATORS, "SnakeSpec.integrator's choices must be the integrators here"
 
 
 def scheme(integrator: str, theta: float) -> tuple[float, float, float]:
     """The kernel's (a1, a2, c2) of ``integrator`` (``theta`` is read by ``"theta"`` only)."""
-    fixed = SCHEMES[integrator]
-    return fixed if fixed is not None else (theta, theta * theta, theta)
+    weight = STEP_WEIGHTS[integrator]
+    t = theta if weight is None else weight
+    return (t, t * t, t)
+
+
+# Joint features this solver does not model; a model that uses them is refused rather than simulated wrongly.
 _UNSUPPORTED_BELOW = {"joint_effort_limit": 1e5}  # Newton's default is 1e6 (no limit in practice)
 
 
