@@ -1,7 +1,8 @@
 """Robustness and energy of the chain solver (issue #13), one JSON line per check.
 
-- ``episodes``: ``--episodes`` random-target episodes of 2 s on the default snake of ``--folds`` folds (a new uniform target
-  inside the limits every 0.5 s, slewed as in training; every episode starts from a uniform random pose):
+- ``episodes``: ``--episodes`` random-target episodes of 2 s on the default snake of ``--folds`` folds (a new
+  uniform target inside the limits every 0.5 s, slewed as in training; every episode starts from a uniform random
+  pose):
   whether any world went non-finite, the largest joint excursion past a limit [rad].
 - ``full_speed``: targets jumping between the two extremes every 0.1 s with the slew limit lifted
   (``max_target_rate`` 1000 rad/s): the largest excursion past a limit [rad], chain and Newton's MuJoCo solver.
@@ -43,8 +44,8 @@ def episodes_check(spec, worlds: int, episodes: int, seed: int = 0) -> dict:
         finite = finite and bool(torch.isfinite(q).all())
         over = max(over, float((q.abs() - spec.limit_upper).clamp(min=0).max()))
         done += worlds
-    return {"check": "episodes", "n": spec.n, "substeps": sim.substeps, "integrator": spec.integrator, "episodes": done, "seconds_each": 2.0, "finite": finite,
-            "max_past_limit_rad": over}
+    return {"check": "episodes", "n": spec.n, "substeps": sim.substeps, "integrator": spec.integrator,
+            "episodes": done, "seconds_each": 2.0, "finite": finite, "max_past_limit_rad": over}
 
 
 def full_speed_check(spec, worlds: int, steps: int = 500) -> dict:

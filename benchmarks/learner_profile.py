@@ -28,10 +28,9 @@ def main():
                    help="a preset override, as train's --set (e.g. runner.algorithm.num_learning_epochs=3)")
     p.add_argument("--out", default=None)
     args = p.parse_args()
-    from modsnake_warp.runtime import quiet_runtime
+    from modsnake_warp.runtime import parse_sets, quiet_runtime
 
     quiet_runtime()
-    from modsnake_warp.runtime import parse_sets
     from modsnake_warp.train.driver import make_env, resolve_preset, stage_spec
     from modsnake_warp.train.ppo import PPOTrainer
 

@@ -325,14 +325,19 @@ def spring_joint_model(kv):
     return model
 
 
+def spring_joint_inertia(model) -> float:
+    """The joint's inertia in ``spring_joint_model``: the box about its centre, m (a^2 + b^2) / 3 for half-extents
+    a, b, plus the armature [kg m^2]."""
+    m = float(model.body_mass.numpy()[0])
+    return m * (0.1**2 + 0.02**2) / 3.0 + 0.001
+
+
 def test_the_passive_joint_spring_and_damper_against_an_oscillator():
     """Newton's joint_stiffness / joint_damping / joint_rest_q (no drive, gravity off) on one box link about its
     own centre: undamped, the joint swings about rest_q with period 2 pi sqrt((I_zz + armature) / ks) (I_zz of a
     box, m (a^2 + b^2) / 3 for half-extents a, b); damped, it settles at rest_q."""
     model = spring_joint_model(0.0)
-    m = float(model.body_mass.numpy()[0])
-    inertia = m * (0.1**2 + 0.02**2) / 3.0 + 0.001
-    period = 2.0 * math.pi * math.sqrt(inertia / 2.0)
+    period = 2.0 * math.pi * math.sqrt(spring_joint_inertia(model) / 2.0)
     solver = SolverChain(model, substeps=8, integrator="midpoint")  # undamped: the period is the spring's
     state, control = model.state(), model.control()
     dt = 0.02
@@ -359,9 +364,7 @@ def test_the_default_integrator_loses_energy_on_an_oscillator_as_the_theta_metho
     spec = SnakeSpec()
     for integrator, t in (("theta", spec.integrator_theta), ("midpoint", 0.5)):
         model = spring_joint_model(0.0)
-        m = float(model.body_mass.numpy()[0])
-        inertia = m * (0.1**2 + 0.02**2) / 3.0 + 0.001
-        w2 = 2.0 / inertia
+        w2 = 2.0 / spring_joint_inertia(model)
         sub = spec.resolved_substeps("cpu") if integrator == "theta" else 8
         solver = SolverChain(model, substeps=sub, integrator=integrator, theta=t)
         state, control = model.state(), model.control()
