@@ -231,6 +231,9 @@ def test_refuses_models_that_are_not_serial_revolute_chains():
         SolverChain(b.finalize(device="cpu"))
     with pytest.raises(ValueError, match="substeps"):
         SolverChain(build_model(SnakeSpec(n=1), 1, "cpu"), substeps=0)
+    for theta in (0.4, 1.5, "0.6", True):
+        with pytest.raises(ValueError, match=r"SolverChain.theta: got .*, allowed: a number in \[0.5, 1\]"):
+            SolverChain(build_model(SnakeSpec(n=1), 1, "cpu"), theta=theta)
 
 
 def test_spec_accepts_chain_and_odd_substeps():

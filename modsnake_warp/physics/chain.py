@@ -64,8 +64,8 @@ class SolverChain:
             raise ValueError(f"SolverChain.substeps: got {substeps!r}, allowed: an integer >= 1")
         if integrator not in INTEGRATORS:
             raise ValueError(f"SolverChain.integrator: got {integrator!r}, allowed: {INTEGRATORS}")
-        if not 0.5 <= theta <= 1.0:
-            raise ValueError(f"SolverChain.theta: got {theta!r}, allowed: [0.5, 1]")
+        if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not 0.5 <= theta <= 1.0:
+            raise ValueError(f"SolverChain.theta: got {theta!r}, allowed: a number in [0.5, 1]")
         self.integrator = integrator
         self.scheme = scheme(integrator, float(theta))
         self.model = model
