@@ -15,15 +15,22 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
-import time
 
 import torch
 
 from modsnake_warp.validate import ConfigError
 
 from .fold_shared import fold_feature_dim, fold_features
-from .skrl_ppo import _models
+from .skrl_ppo import (
+    _models,
+    held_out_fields,
+    no_experiment_files,
+    ppo_settings,
+    rollout_updates,
+    save_run,
+    sequential_trainer,
+    train_and_judge,
+)
 
 #: The multi-agent algorithms of skrl this baseline runs.
 ALGORITHMS = ("mappo", "ippo")
@@ -126,13 +133,9 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
     policy and each agent's normalizer); returns the metrics. ``curve`` as in train/skrl_ppo.py."""
     import skrl
     from skrl.memories.torch import RandomMemory
-    from skrl.resources.preprocessors.torch import RunningStandardScaler
-    from skrl.resources.schedulers.torch import KLAdaptiveLR
-    from skrl.trainers.torch import SequentialTrainer
 
     from modsnake_warp.envs.gym import build_task_env
-    from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
-    from modsnake_warp.policy_io import write_json
+    from modsnake_warp.evaluate import HELD_OUT_SEED
 
     from .presets import load_preset
 
@@ -140,10 +143,8 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
         raise ConfigError(f"algorithm: got {algorithm!r}, allowed: {ALGORITHMS}")
     if algorithm == "mappo":
         from skrl.multi_agents.torch.mappo import MAPPO as Agent
-        from skrl.multi_agents.torch.mappo import MAPPO_CFG as Cfg
     else:
         from skrl.multi_agents.torch.ippo import IPPO as Agent
-        from skrl.multi_agents.torch.ippo import IPPO_CFG as Cfg
     preset = load_preset("flat")
     runner, alg = preset["runner"], preset["runner"]["algorithm"]
     num_envs = num_envs or preset["num_envs"]
@@ -155,10 +156,7 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
     flat = build_task_env("flat", num_envs, seed=seed, device=device, **task)
     env = _fold_agents_env(flat)
     rollouts = runner["num_steps_per_env"]
-    updates = env_steps // (rollouts * num_envs)
-    if updates < 1:
-        raise ConfigError(f"env_steps: got {env_steps}, allowed: at least one rollout of all worlds "
-                          f"({rollouts * num_envs} steps)")
+    updates = rollout_updates(env_steps, rollouts, num_envs)
     names = env.possible_agents
     any_agent = names[0]
     obs_space, act_space = env.observation_spaces[any_agent], env.action_spaces[any_agent]
@@ -167,41 +165,14 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
     # one policy and one value object for every agent: the shared parameters
     policy, value = _models(obs_space, act_space, env.device, actor["hidden_dims"],
                             actor["distribution_cfg"]["init_std"], value_space=state_space if algorithm == "mappo" else None)
-    adaptive = alg["schedule"] == "adaptive"
-
-    def per_agent(kwargs: dict) -> dict:
-        return {a: dict(kwargs) for a in names}
-
-    cfg = Cfg(
-        rollouts=rollouts, learning_epochs=alg["num_learning_epochs"], mini_batches=alg["num_mini_batches"],
-        discount_factor=alg["gamma"], gae_lambda=alg["lam"], learning_rate=alg["learning_rate"],
-        learning_rate_scheduler=KLAdaptiveLR if adaptive else None,
-        # kwargs per agent: skrl's expand() reads a dict whose keys are not the agents' ids as one for every agent,
-        # except an empty one, which it refuses
-        learning_rate_scheduler_kwargs=per_agent({"kl_threshold": alg["desired_kl"]} if adaptive else {}),
-        observation_preprocessor=RunningStandardScaler,
-        observation_preprocessor_kwargs=per_agent({"size": obs_space, "device": env.device}),
-        grad_norm_clip=alg["max_grad_norm"], ratio_clip=alg["clip_param"], value_clip=alg["clip_param"],
-        entropy_loss_scale=alg["entropy_coef"], value_loss_scale=alg["value_loss_coef"], time_limit_bootstrap=True,
-    )
-    if algorithm == "mappo":
-        cfg.state_preprocessor = RunningStandardScaler
-        cfg.state_preprocessor_kwargs = per_agent({"size": state_space, "device": env.device})
-    for field in dataclasses.fields(cfg):  # skrl 2.1's expand() refuses its own empty-dict defaults
-        if getattr(cfg, field.name) == {}:
-            setattr(cfg, field.name, per_agent({}))
-    cfg.experiment.directory = os.path.join(out, "skrl")
-    cfg.experiment.write_interval = 0
-    cfg.experiment.checkpoint_interval = 0
+    cfg = _multi_agent_cfg(algorithm, alg, rollouts, names, obs_space, state_space, env.device)
+    no_experiment_files(cfg, out)
     memories = {a: RandomMemory(memory_size=rollouts, num_envs=num_envs, device=env.device) for a in names}
     spaces = {"observation_spaces": env.observation_spaces, "action_spaces": env.action_spaces,
               "state_spaces": env.state_spaces}  # IPPO stores the states too (its critic does not read them)
     agent = Agent(possible_agents=names, models={a: {"policy": policy, "value": value} for a in names},
                   memories=memories, device=env.device, cfg=cfg, **spaces)
-    chunk = rollouts if curve is not None else updates * rollouts
-    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": chunk, "headless": True,
-                                                             "disable_progressbar": quiet,
-                                                             "close_environment_at_exit": False})
+    trainer, chunk = sequential_trainer(env, agent, updates=updates, rollouts=rollouts, curve=curve, quiet=quiet)
     scalers = agent._observation_preprocessor  # skrl's private per-agent normalizers (modules, as configured)
     k = flat.spec.k
 
@@ -210,28 +181,40 @@ def train_skrl_mappo(out: str, *, algorithm: str = "mappo", num_envs: int | None
         rows = fold_features(obs["policy"], k, k)
         return torch.cat([policy.net(scalers[a](rows[:, i])) for i, a in enumerate(names)], dim=1)
 
-    test_env = build_task_env("flat", eval_episodes, seed=HELD_OUT_SEED, held_out=True, device=device, **task)
-    if curve is not None:
-        curve_env = build_task_env("flat", curve.episodes, seed=HELD_OUT_SEED, held_out=True, device=device, **task)
-        curve.evaluate = lambda pol: run_episodes(curve_env, pol)
-        curve.start(act)
-    t0, done = time.time(), 0
-    while done < updates * rollouts:
-        trainer.train()
-        done += chunk
-        if curve is not None:
-            info = {"env_steps": done * num_envs, "wall_s": time.time() - t0, "task_reward": None}
-            curve.after_iteration(act, info, last=done >= updates * rollouts)
-    wall = time.time() - t0
-    final = run_episodes(test_env, act)
-    os.makedirs(out, exist_ok=True)
-    torch.save({"policy": policy.state_dict(), "preprocessors": {a: scalers[a].state_dict() for a in names}},
-               os.path.join(out, "policy.pt"))
-    metrics = {"stage": "flat", "trainer": f"skrl {skrl.__version__} {algorithm.upper()}, one agent per fold, "
-               "shared parameters", "success_rate": final["success_rate"],
-               "mean_final_distance_m": final["mean_final_distance_m"],
-               "median_final_distance_m": final["median_final_distance_m"], "eval_episodes": final["episodes"],
-               "env_steps": updates * rollouts * num_envs, "num_envs": num_envs, "agents": len(names),
-               "train_wall_s": round(wall, 2), "seed": seed, "device": device, "task": task}
-    write_json(os.path.join(out, "metrics.json"), metrics)
-    return metrics
+    wall, final = train_and_judge(
+        trainer, chunk, updates=updates, rollouts=rollouts, num_envs=num_envs, act=act, curve=curve,
+        eval_episodes=eval_episodes, build_test_env=lambda episodes: build_task_env(
+            "flat", episodes, seed=HELD_OUT_SEED, held_out=True, device=device, **task))
+    saved = {"policy": policy.state_dict(), "preprocessors": {a: scalers[a].state_dict() for a in names}}
+    return save_run(out, saved, {
+        "stage": "flat", "trainer": f"skrl {skrl.__version__} {algorithm.upper()}, one agent per fold, shared parameters",
+        **held_out_fields(final), "env_steps": updates * rollouts * num_envs, "num_envs": num_envs,
+        "agents": len(names), "train_wall_s": round(wall, 2), "seed": seed, "device": device, "task": task})
+
+
+def _multi_agent_cfg(algorithm: str, alg: dict, rollouts: int, names: list[str], obs_space, state_space, device):
+    """skrl's MAPPO / IPPO config from the flat preset's ``algorithm`` dict, every per-agent kwarg given per agent;
+    MAPPO's centralized critic reads the normalized state."""
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+
+    if algorithm == "mappo":
+        from skrl.multi_agents.torch.mappo import MAPPO_CFG as Cfg
+    else:
+        from skrl.multi_agents.torch.ippo import IPPO_CFG as Cfg
+
+    def per_agent(kwargs: dict) -> dict:
+        return {a: dict(kwargs) for a in names}
+
+    adaptive = alg["schedule"] == "adaptive"
+    # kwargs per agent: skrl's expand() reads a dict whose keys are not the agents' ids as one for every agent,
+    # except an empty one, which it refuses
+    cfg = Cfg(**ppo_settings(alg, rollouts,
+                             scheduler_kwargs=per_agent({"kl_threshold": alg["desired_kl"]} if adaptive else {}),
+                             preprocessor_kwargs=per_agent({"size": obs_space, "device": device})))
+    if algorithm == "mappo":
+        cfg.state_preprocessor = RunningStandardScaler
+        cfg.state_preprocessor_kwargs = per_agent({"size": state_space, "device": device})
+    for field in dataclasses.fields(cfg):  # skrl 2.1's expand() refuses its own empty-dict defaults
+        if getattr(cfg, field.name) == {}:
+            setattr(cfg, field.name, per_agent({}))
+    return cfg

@@ -63,6 +63,94 @@ def _models(observation_space, action_space, device, hidden, init_std: float, va
     return Policy().to(device), Value().to(device)
 
 
+def rollout_updates(env_steps: int, rollouts: int, num_envs: int) -> int:
+    """How many whole rollouts of all worlds fit ``env_steps`` (one-line error when not even one does)."""
+    updates = env_steps // (rollouts * num_envs)
+    if updates < 1:
+        raise ConfigError(f"env_steps: got {env_steps}, allowed: at least one rollout of all worlds "
+                          f"({rollouts * num_envs} steps)")
+    return updates
+
+
+def ppo_settings(alg: dict, rollouts: int, *, scheduler_kwargs, preprocessor_kwargs) -> dict:
+    """The rsl-rl preset's ``algorithm`` dict as the keyword arguments of skrl's PPO / MAPPO / IPPO config (the
+    scheduler's and preprocessor's kwargs as the agent type wants them: one dict, or one per agent)."""
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+    from skrl.resources.schedulers.torch import KLAdaptiveLR
+
+    return dict(
+        rollouts=rollouts, learning_epochs=alg["num_learning_epochs"], mini_batches=alg["num_mini_batches"],
+        discount_factor=alg["gamma"], gae_lambda=alg["lam"], learning_rate=alg["learning_rate"],
+        learning_rate_scheduler=KLAdaptiveLR if alg["schedule"] == "adaptive" else None,
+        learning_rate_scheduler_kwargs=scheduler_kwargs,
+        observation_preprocessor=RunningStandardScaler, observation_preprocessor_kwargs=preprocessor_kwargs,
+        grad_norm_clip=alg["max_grad_norm"], ratio_clip=alg["clip_param"], value_clip=alg["clip_param"],
+        entropy_loss_scale=alg["entropy_coef"], value_loss_scale=alg["value_loss_coef"],
+        time_limit_bootstrap=True,  # our episodes end by time-out (truncation), as rsl-rl bootstraps them
+    )
+
+
+def no_experiment_files(cfg, out: str) -> None:
+    """skrl's experiment directory under ``out``, with its TensorBoard writes and checkpoints off."""
+    cfg.experiment.directory = os.path.join(out, "skrl")
+    cfg.experiment.write_interval = 0
+    cfg.experiment.checkpoint_interval = 0
+
+
+def sequential_trainer(env, agent, *, updates: int, rollouts: int, curve, quiet: bool):
+    """skrl's SequentialTrainer and the steps of one ``train()`` call: one rollout and update per call when a curve
+    is judged between them (skrl's agents count their rollout steps themselves, so the updates fall where one long
+    call would put them), all of them otherwise."""
+    from skrl.trainers.torch import SequentialTrainer
+
+    chunk = rollouts if curve is not None else updates * rollouts
+    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": chunk, "headless": True,
+                                                             "disable_progressbar": quiet,
+                                                             "close_environment_at_exit": False})
+    return trainer, chunk
+
+
+def train_and_judge(trainer, chunk: int, *, updates: int, rollouts: int, num_envs: int, act, curve,
+                    build_test_env, eval_episodes: int) -> tuple[float, dict]:
+    """Run ``trainer`` for ``updates`` rollouts (judging ``act`` on ``curve``'s held-out env at its intervals), then
+    judge ``act`` on ``eval_episodes`` held-out goals; returns (training wall [s], the held-out result).
+    ``build_test_env(episodes)`` builds the task's held-out env."""
+    from modsnake_warp.evaluate import run_episodes
+
+    test_env = build_test_env(eval_episodes)
+    if curve is not None:
+        curve_env = build_test_env(curve.episodes)
+        curve.evaluate = lambda pol: run_episodes(curve_env, pol)
+        curve.start(act)
+    t0, done = time.time(), 0
+    with warnings.catch_warnings():  # skrl's wrapper re-wraps our torch tensors with torch.tensor (a copy, noted)
+        warnings.filterwarnings("ignore", message="To copy construct from a tensor")
+        while done < updates * rollouts:
+            trainer.train()
+            done += chunk
+            if curve is not None:
+                info = {"env_steps": done * num_envs, "wall_s": time.time() - t0, "task_reward": None}
+                curve.after_iteration(act, info, last=done >= updates * rollouts)
+    wall = time.time() - t0
+    return wall, run_episodes(test_env, act)
+
+
+def held_out_fields(final: dict) -> dict:
+    """The metrics.json fields of a held-out result of :func:`~modsnake_warp.evaluate.run_episodes`."""
+    return {"success_rate": final["success_rate"], "mean_final_distance_m": final["mean_final_distance_m"],
+            "median_final_distance_m": final["median_final_distance_m"], "eval_episodes": final["episodes"]}
+
+
+def save_run(out: str, saved: dict, metrics: dict) -> dict:
+    """Write ``saved`` as policy.pt and ``metrics`` as metrics.json into ``out``; returns the metrics."""
+    from modsnake_warp.policy_io import write_json
+
+    os.makedirs(out, exist_ok=True)
+    torch.save(saved, os.path.join(out, "policy.pt"))
+    write_json(os.path.join(out, "metrics.json"), metrics)
+    return metrics
+
+
 def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_steps: int = 1_000_000, seed: int = 0,
                    device: str = "cpu", local: str | None = None, spec: dict | None = None, reach: dict | None = None,
                    reuse: dict | None = None, eval_episodes: int = 1000, quiet: bool = False, curve=None) -> dict:
@@ -75,13 +163,9 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     from skrl.agents.torch.ppo import PPO, PPO_CFG
     from skrl.envs.wrappers.torch import wrap_env
     from skrl.memories.torch import RandomMemory
-    from skrl.resources.preprocessors.torch import RunningStandardScaler
-    from skrl.resources.schedulers.torch import KLAdaptiveLR
-    from skrl.trainers.torch import SequentialTrainer
 
-    from modsnake_warp.envs.gym import SnakeVectorEnv
-    from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
-    from modsnake_warp.policy_io import write_json
+    from modsnake_warp.envs.gym import SnakeVectorEnv, build_task_env
+    from modsnake_warp.evaluate import HELD_OUT_SEED
 
     from .presets import load_preset
 
@@ -99,36 +183,19 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     vec = SnakeVectorEnv(stage, num_envs, torch_arrays=True, seed=seed, **task)
     env = wrap_env(vec, wrapper="gymnasium")
     rollouts = runner["num_steps_per_env"]
-    updates = env_steps // (rollouts * num_envs)
-    if updates < 1:
-        raise ConfigError(f"env_steps: got {env_steps}, allowed: at least one rollout of all worlds "
-                          f"({rollouts * num_envs} steps)")
+    updates = rollout_updates(env_steps, rollouts, num_envs)
     actor = runner["actor"]
     policy, value = _models(env.observation_space, env.action_space, env.device, actor["hidden_dims"],
                             actor["distribution_cfg"]["init_std"])
     memory = RandomMemory(memory_size=rollouts, num_envs=num_envs, device=env.device)
-    cfg = PPO_CFG(
-        rollouts=rollouts, learning_epochs=alg["num_learning_epochs"], mini_batches=alg["num_mini_batches"],
-        discount_factor=alg["gamma"], gae_lambda=alg["lam"], learning_rate=alg["learning_rate"],
-        learning_rate_scheduler=KLAdaptiveLR if alg["schedule"] == "adaptive" else None,
-        learning_rate_scheduler_kwargs={"kl_threshold": alg["desired_kl"]} if alg["schedule"] == "adaptive" else {},
-        observation_preprocessor=RunningStandardScaler,
-        observation_preprocessor_kwargs={"size": env.observation_space, "device": env.device},
-        grad_norm_clip=alg["max_grad_norm"], ratio_clip=alg["clip_param"], value_clip=alg["clip_param"],
-        entropy_loss_scale=alg["entropy_coef"], value_loss_scale=alg["value_loss_coef"],
-        time_limit_bootstrap=True,  # our episodes end by time-out (truncation), as rsl-rl bootstraps them
-    )
-    cfg.experiment.directory = os.path.join(out, "skrl")
-    cfg.experiment.write_interval = 0
-    cfg.experiment.checkpoint_interval = 0
+    adaptive = alg["schedule"] == "adaptive"
+    cfg = PPO_CFG(**ppo_settings(
+        alg, rollouts, scheduler_kwargs={"kl_threshold": alg["desired_kl"]} if adaptive else {},
+        preprocessor_kwargs={"size": env.observation_space, "device": env.device}))
+    no_experiment_files(cfg, out)
     agent = PPO(models={"policy": policy, "value": value}, memory=memory, observation_space=env.observation_space,
                 action_space=env.action_space, device=env.device, cfg=cfg)
-    # One rollout and update per train() call when a curve is judged between them; skrl's PPO counts its rollout
-    # steps itself, so the updates fall where one long call would put them.
-    chunk = rollouts if curve is not None else updates * rollouts
-    trainer = SequentialTrainer(env=env, agents=agent, cfg={"timesteps": chunk, "headless": True,
-                                                             "disable_progressbar": quiet,
-                                                             "close_environment_at_exit": False})
+    trainer, chunk = sequential_trainer(env, agent, updates=updates, rollouts=rollouts, curve=curve, quiet=quiet)
     # the running normaliser the policy was trained behind (skrl's private attribute; an identity function when
     # no preprocessor is configured)
     scaler = getattr(agent, "_observation_preprocessor", None)
@@ -139,32 +206,12 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
         x = obs["policy"]
         return policy.net(scaler(x) if scaler is not None else x)
 
-    from modsnake_warp.envs.gym import build_task_env
-
-    test_env = build_task_env(stage, eval_episodes, seed=HELD_OUT_SEED, held_out=True, **task)
-    if curve is not None:
-        curve_env = build_task_env(stage, curve.episodes, seed=HELD_OUT_SEED, held_out=True, **task)
-        curve.evaluate = lambda pol: run_episodes(curve_env, pol)
-        curve.start(act)
-    t0, done = time.time(), 0
-    with warnings.catch_warnings():  # skrl's wrapper re-wraps our torch tensors with torch.tensor (a copy, noted)
-        warnings.filterwarnings("ignore", message="To copy construct from a tensor")
-        while done < updates * rollouts:
-            trainer.train()
-            done += chunk
-            if curve is not None:
-                steps = done * num_envs
-                info = {"env_steps": steps, "wall_s": time.time() - t0, "task_reward": None}
-                curve.after_iteration(act, info, last=done >= updates * rollouts)
-    wall = time.time() - t0
-    final = run_episodes(test_env, act)
-    os.makedirs(out, exist_ok=True)
-    torch.save({"policy": policy.state_dict(), "preprocessor": scaler.state_dict() if scaler is not None else None},
-               os.path.join(out, "policy.pt"))
-    metrics = {"stage": stage, "trainer": f"skrl {skrl.__version__} PPO", "success_rate": final["success_rate"],
-               "mean_final_distance_m": final["mean_final_distance_m"],
-               "median_final_distance_m": final["median_final_distance_m"], "eval_episodes": final["episodes"],
-               "env_steps": updates * rollouts * num_envs, "num_envs": num_envs, "train_wall_s": round(wall, 2),
-               "seed": seed, "device": device, "task": {k: v for k, v in task.items() if k != "device"}}
-    write_json(os.path.join(out, "metrics.json"), metrics)
-    return metrics
+    wall, final = train_and_judge(
+        trainer, chunk, updates=updates, rollouts=rollouts, num_envs=num_envs, act=act, curve=curve,
+        eval_episodes=eval_episodes,
+        build_test_env=lambda episodes: build_task_env(stage, episodes, seed=HELD_OUT_SEED, held_out=True, **task))
+    saved = {"policy": policy.state_dict(), "preprocessor": scaler.state_dict() if scaler is not None else None}
+    return save_run(out, saved, {
+        "stage": stage, "trainer": f"skrl {skrl.__version__} PPO", **held_out_fields(final),
+        "env_steps": updates * rollouts * num_envs, "num_envs": num_envs, "train_wall_s": round(wall, 2), "seed": seed,
+        "device": device, "task": {k: v for k, v in task.items() if k != "device"}})
