@@ -1,0 +1,74 @@
+"""Does the fold policy's stacked success move along its training run? Layer 1 as `modsnake train local` runs it,
+with θ = 0 on an n-fold stack judged beside the one-fold validation (issue 29 lever 5, issue 24's seeds).
+
+    python benchmarks/stacked_validation.py --out DIR [--seed 2] [--folds 2] [--every 25] [--episodes 1000]
+                                            [--iterations 300] [--set KEY=VALUE ...] [--json FILE]
+
+Every ``--every`` iterations the in-training actor drives every fold of the n-fold snake with θ = 0 (the global
+preset's anchor, taper and episode: what layer 2 starts from) on validation goals; the one-fold validation is
+the run's own (its history). Prints and writes one JSON record: per checkpoint, the one-fold and the stacked
+success. Validation goals only: this chooses, it does not report a held-out figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def main():
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    p.add_argument("--out", required=True, help="the layer-1 run directory (written as `train local` writes it)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--folds", type=int, default=2)
+    p.add_argument("--every", type=int, default=25, help="iterations between stacked evaluations")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--iterations", type=int, default=None, help="default: the local preset's")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a local preset override")
+    p.add_argument("--json", default=None, help="also write the record here")
+    args = p.parse_args()
+
+    from modsnake_warp.runtime import parse_sets
+    from modsnake_warp.compare.methods import LiveLocal
+    from modsnake_warp.curves import Curve
+    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
+    from modsnake_warp.evaluate import VALIDATION_SEED, run_episodes
+    from modsnake_warp.runtime import setup_runtime
+    from modsnake_warp.spec import SnakeSpec
+    from modsnake_warp.train.driver import resolve_preset, train_local
+
+    setup_runtime("cpu")
+    overrides = parse_sets(args.set)
+    local = resolve_preset("local", overrides, args.seed, iterations=args.iterations)
+    glob = resolve_preset("global", {}, args.seed)
+    spec = SnakeSpec.from_dict({**local["spec"], "n": args.folds})
+    live = LiveLocal(ReachConfig.from_dict(local["reach"]))
+    stack = ReuseEnv(spec, live, ReachConfig.from_dict(glob["reach"]).held_out(), ReuseConfig.from_dict(glob["reuse"]),
+                     args.episodes, "cpu", seed=VALIDATION_SEED)
+
+    def zero_theta(actor):
+        live.actor = actor
+        return run_episodes(stack, lambda obs: obs["policy"].new_zeros(stack.num_envs, stack.num_actions))
+
+    per_it = local["num_envs"] * local["runner"]["num_steps_per_env"]
+    curve = Curve(args.every * per_it, args.episodes, rewards=False, phase=f"theta = 0, {args.folds} folds",
+                  evaluate=zero_theta)
+    m = train_local(args.out, overrides=overrides, seed=args.seed, iterations=args.iterations, curve=curve, force=True)
+    one = {h["iteration"]: h["success_rate"] for h in m["history"]}
+    rows = [{"iteration": pt["env_steps"] // per_it, "one_fold_validation": one.get(pt["env_steps"] // per_it),
+             f"stack_{args.folds}_validation": pt["success_rate"]} for pt in curve.points]
+    record = {"what": f"layer 1 (local preset, seed {args.seed}) with theta = 0 on {args.folds} folds judged every "
+                      f"{args.every} iterations on {args.episodes} validation goals",
+              "command": "python benchmarks/stacked_validation.py " + " ".join(
+                  [f"--out {args.out}", f"--seed {args.seed}", f"--folds {args.folds}", f"--every {args.every}",
+                   f"--episodes {args.episodes}"] + [f"--set {s}" for s in args.set]),
+              "overrides": overrides, "selected_iteration": m["selected_iteration"],
+              "held_out_one_fold": m["success_rate"], "train_wall_s": m["train_wall_s"], "checkpoints": rows}
+    print(json.dumps(record))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(record, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
