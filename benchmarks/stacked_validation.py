@@ -28,12 +28,11 @@ def main():
     p.add_argument("--json", default=None, help="also write the record here")
     args = p.parse_args()
 
-    from modsnake_warp.runtime import parse_sets
-    from modsnake_warp.compare.methods import LiveLocal
     from modsnake_warp.curves import Curve
-    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
-    from modsnake_warp.evaluate import VALIDATION_SEED, run_episodes
-    from modsnake_warp.runtime import setup_runtime
+    from modsnake_warp.envs import ReachConfig, ReuseConfig
+    from modsnake_warp.envs.stack_probe import StackProbe
+    from modsnake_warp.evaluate import VALIDATION_SEED
+    from modsnake_warp.runtime import parse_sets, setup_runtime
     from modsnake_warp.spec import SnakeSpec
     from modsnake_warp.train.driver import resolve_preset, train_local
 
@@ -42,17 +41,12 @@ def main():
     local = resolve_preset("local", overrides, args.seed, iterations=args.iterations)
     glob = resolve_preset("global", {}, args.seed)
     spec = SnakeSpec.from_dict({**local["spec"], "n": args.folds})
-    live = LiveLocal(ReachConfig.from_dict(local["reach"]))
-    stack = ReuseEnv(spec, live, ReachConfig.from_dict(glob["reach"]).held_out(), ReuseConfig.from_dict(glob["reuse"]),
-                     args.episodes, "cpu", seed=VALIDATION_SEED)
-
-    def zero_theta(actor):
-        live.actor = actor
-        return run_episodes(stack, lambda obs: obs["policy"].new_zeros(stack.num_envs, stack.num_actions))
+    probe = StackProbe(spec, ReachConfig.from_dict(local["reach"]), ReachConfig.from_dict(glob["reach"]),
+                       ReuseConfig.from_dict(glob["reuse"]), args.episodes, "cpu", seed=VALIDATION_SEED)
 
     per_it = local["num_envs"] * local["runner"]["num_steps_per_env"]
     curve = Curve(args.every * per_it, args.episodes, rewards=False, phase=f"theta = 0, {args.folds} folds",
-                  evaluate=zero_theta)
+                  evaluate=probe)
     m = train_local(args.out, overrides=overrides, seed=args.seed, iterations=args.iterations, curve=curve, force=True)
     one = {h["iteration"]: h["success_rate"] for h in m["history"]}
     rows = [{"iteration": pt["env_steps"] // per_it, "one_fold_validation": one.get(pt["env_steps"] // per_it),

@@ -24,8 +24,9 @@ method), :mod:`.runs` (running and resuming runs, :func:`compare`), :mod:`.repor
 and figures), :mod:`.scaling` (steps to the targets against DOF).
 """
 
+from ..envs.stack_probe import LiveLocal
 from .config import DEFAULT_METHODS, METHODS, CompareConfig, config_from_flags, only_arg, parse_only, run_dir, snake_of
-from .methods import RUNNERS, LiveLocal
+from .methods import RUNNERS
 from .report import discover, format_table, report, summarize
 from .runs import compare, run_one, run_parallel
 from .scaling import format_scaling_table, scaling_report

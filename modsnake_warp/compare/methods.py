@@ -21,25 +21,6 @@ from .config import (
 
 
 # ---------------------------------------------------------------------- one run per method
-class LiveLocal:
-    """The local policy of a layer-1 run while it trains, as a :class:`~modsnake_warp.envs.LocalPolicy`:
-    :attr:`policy` runs the actor set last (an rsl-rl model taking the observation TensorDict)."""
-
-    def __init__(self, reach):
-        self.reach = reach
-        self.actor = None
-
-    def policy(self, x):
-        """Fold actions of fold observations ``x`` [rows, obs_dim] from the current actor."""
-        from tensordict import TensorDict
-
-        assert self.actor is not None, "LiveLocal.actor: unset (zero_theta_stack sets it before each judgement)"
-        return self.actor(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
-
-    def check_fold_matches(self, spec) -> None:
-        """The local stage trains ``spec.fold()`` of this very snake: it always fits."""
-
-
 def _global_preset(cfg: CompareConfig, seed: int):
     """(overrides, resolved preset, env steps per iteration) of layer 2 on ``cfg``'s snake."""
     from ..envs import ReuseConfig
@@ -82,8 +63,9 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
     """Layer 1 (``cfg.local_iterations`` or the preset's iterations) with the whole-task zero-theta probe, then
     layer 2 until the budget is spent."""
     from ..curves import Curve
-    from ..envs import ReachConfig, ReuseConfig, ReuseEnv
-    from ..evaluate import HELD_OUT_SEED, run_episodes
+    from ..envs import ReachConfig, ReuseConfig
+    from ..envs.stack_probe import StackProbe
+    from ..evaluate import HELD_OUT_SEED
     from ..policy_io import load_policy_dir
     from ..train.driver import resolve_preset, train_local
 
@@ -97,20 +79,10 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
         raise ConfigError(f"--budget: got {cfg.budget}, allowed: more than layer 1's {local_steps} steps plus one "
                           f"layer-2 iteration ({per_global_it} steps) (or a smaller --local-iterations)")
 
-    live = LiveLocal(ReachConfig.from_dict(local_preset["reach"]))
-    probe = ReuseEnv(spec, live, ReachConfig.from_dict(global_preset["reach"]).held_out(),
-                     ReuseConfig.from_dict(global_preset["reuse"]), cfg.eval_episodes, device, seed=HELD_OUT_SEED)
-
-    def zero_theta(local_policy):  # the whole stack at theta = 0 with this local policy (tensor -> action)
-        probe.local_policy = local_policy
-        return run_episodes(probe, lambda obs: obs["policy"].new_zeros(probe.num_envs, probe.num_actions))
-
-    def zero_theta_stack(pol):  # the in-training policy (an rsl-rl model taking a TensorDict)
-        live.actor = pol
-        return zero_theta(live.policy)
-
-    c1 = Curve(cfg.eval_every, cfg.eval_episodes, rewards=False, phase="layer 1 (theta = 0)",
-               evaluate=zero_theta_stack)
+    # the whole stack at theta = 0 with the in-training policy (held-out goals: this is the comparison's curve)
+    probe = StackProbe(spec, ReachConfig.from_dict(local_preset["reach"]), ReachConfig.from_dict(global_preset["reach"]),
+                       ReuseConfig.from_dict(global_preset["reuse"]), cfg.eval_episodes, device, seed=HELD_OUT_SEED)
+    c1 = Curve(cfg.eval_every, cfg.eval_episodes, rewards=False, phase="layer 1 (theta = 0)", evaluate=probe)
     local_dir = os.path.join(out, "local")
     say(f"[compare] reuse seed {seed}: layer 1, {local_steps} steps -> {local_dir}")
     # force: run_one has decided to (re)train this run (no matching curve.json), whatever an earlier one left.
@@ -120,7 +92,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
     seam_steps = lm["env_steps"]
     exported = load_policy_dir(local_dir, device)
     c1.points = [p for p in c1.points if p["env_steps"] < seam_steps]
-    c1.record(seam_steps, zero_theta(exported.policy), lm["train_wall_s"])
+    c1.record(seam_steps, probe.judge(exported.policy), lm["train_wall_s"])
     c1.points[-1]["local_policy_iteration"] = lm["selected_iteration"]
     c2, gm = _layer2(out, local_dir, cfg, seed, device, say, offset=seam_steps)
     return {"points": c1.points + c2.points, "rewards": c2.rewards, "final_success_rate": gm["success_rate"],
