@@ -22,7 +22,7 @@ from modsnake_warp.validate import ConfigError
 
 from .presets import check_counts, load_preset, merge, update_threads
 from .progress import Progress, fmt_steps, fmt_time
-from .run_dir import RunDir, recorded_env_steps
+from .run_dir import RunDir, recorded_env_steps, selection_score
 
 if TYPE_CHECKING:
     from .ppo import PPOTrainer
@@ -199,7 +199,8 @@ class _Session:
     eval_env: Any  # validation goals (rank 0 only; None on the others)
     trainer: PPOTrainer
     t_start: float
-    best: list  # [success rate, iteration] of the weights in model_best.pt (this run's own)
+    best: list  # [selection score, iteration] of the weights in model_best.pt (this run's own; run_dir.selection_score)
+    stack_probe: Any = None  # layer 1 with preset.stack_validation: the θ = 0 stack each validation also judges
 
 
 def _init_checkpoint(preset: dict, spec: SnakeSpec) -> str:
@@ -260,7 +261,22 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                  f"{preset['iterations']} iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} "
                  f"validation goals while training, {preset['eval_episodes']} held-out at the end; writing "
                  f"{run.path}")
-    return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best)
+    return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best,
+                    stack_probe=_stack_probe(plan, device) if main else None)
+
+
+def _stack_probe(plan: StagePlan, device: str):
+    """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0):
+    the fold spec's snake on that many folds under the default global preset's task (its anchors, taper and
+    episode), the run's validation goals."""
+    folds = plan.preset.get("stack_validation", 0)
+    if not folds:
+        return None
+    from modsnake_warp.envs.stack_probe import StackProbe
+
+    glob = resolve_preset("global", {})
+    return StackProbe(plan.spec.replace(n=folds), plan.reach, ReachConfig.from_dict(glob["reach"]),
+                      ReuseConfig.from_dict(glob["reuse"]), plan.preset["eval_episodes"], device, seed=VALIDATION_SEED)
 
 
 class _Iterations:
@@ -269,6 +285,7 @@ class _Iterations:
 
     def __init__(self, plan: StagePlan, s: _Session, *, device: str, main: bool, curve, progress: Progress):
         self.plan, self.s, self.main, self.curve, self.progress = plan, s, main, curve, progress
+        self.stack = None  # the θ = 0 stack's success of this iteration's validation (preset.stack_validation)
         trainer = s.trainer
         self.end_it = trainer.state.iteration + plan.preset["iterations"]
         if curve is not None and main:
@@ -285,13 +302,18 @@ class _Iterations:
         """One validation evaluation, recorded in the history; the best one's weights saved to model_best.pt."""
         policy = tr.policy()
         res = run_episodes(self.s.eval_env, lambda obs: policy(obs))
-        tr.state.history.append({"iteration": tr.state.iteration, "env_steps": tr.state.env_steps,
-                                 "wall_s": round(tr.state.wall_s, 2), "success_rate": res["success_rate"],
-                                 "mean_final_distance_m": res["mean_final_distance_m"]})
-        best = self.s.best
-        if self.plan.preset["keep_best"] and res["success_rate"] > best[0]:
+        entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
+                 "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]}
+        if self.s.stack_probe is not None:
+            stack = self.s.stack_probe(policy)
+            entry.update(stack_success_rate=stack["success_rate"],
+                         stack_mean_final_distance_m=stack["mean_final_distance_m"])
+            self.stack = stack["success_rate"]
+        tr.state.history.append(entry)
+        best, score = self.s.best, selection_score(entry)
+        if self.plan.preset["keep_best"] and score > best[0]:
             tr.save(self.plan.run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best
-            best[:] = [res["success_rate"], tr.state.iteration]
+            best[:] = [score, tr.state.iteration]
         return res["success_rate"]
 
     def __call__(self, tr, info) -> None:
@@ -302,10 +324,12 @@ class _Iterations:
         if self.curve is not None:
             self.curve.after_iteration(tr.policy(), info, last=it == self.end_it)
         every = preset["eval_every"]
+        self.stack = None
         validation = self.validate(tr) if (every and it % every == 0) or it == self.end_it else None
         if it % preset["runner"]["save_interval"] == 0:
             tr.save(self.plan.run.checkpoint)
-        self.progress.iteration(info, validation)
+        self.progress.iteration(info, validation, stack=self.stack,
+                                stack_folds=preset.get("stack_validation", 0))
 
 
 def _save_interrupted(plan: StagePlan, s: _Session, device: str, progress: Progress) -> None:
@@ -346,6 +370,9 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
         "total_wall_s": round(trainer.total_wall_s(), 2),  # the run's processes, every session (>= train_wall_s)
         "session_wall_s": round(time.time() - s.t_start, 2),  # this process only
         "selected_iteration": selected,
+        # what keep_best chose it by: the one fold's validation, or the θ = 0 stack of that many folds
+        "selected_by": (f"stack_validation ({preset['stack_validation']} folds)" if preset.get("stack_validation")
+                        else "validation") if preset["keep_best"] else "last iteration",
         "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
         "history": st.history,

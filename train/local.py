@@ -11,6 +11,10 @@ PRESET = {
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    # 0: validation is the one fold. N >= 2: each validation also runs the policy at theta = 0 on N folds (the global
+    # preset's anchors, taper and episode; validation goals) and keep_best keeps the best of *that*: a fold as good
+    # alone as another can stack 10 points worse (docs/lab/main_job.md).
+    "stack_validation": 0,
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.

@@ -62,6 +62,8 @@ def check_counts(preset: dict) -> None:
     boolean("preset.keep_best", preset["keep_best"])
     if "eval_start" in preset:
         boolean("preset.eval_start", preset["eval_start"])
+    if "stack_validation" in preset:
+        int_in_range("preset.stack_validation", preset["stack_validation"], 0, 16)
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:

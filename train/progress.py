@@ -35,9 +35,11 @@ class Progress:
         """Iterations ``start_it + 1 .. end_it`` follow, from ``wall0`` seconds of training (a resume's)."""
         self.start_it, self.end_it, self.wall0 = start_it, end_it, wall0
 
-    def iteration(self, info: dict, validation: float | None = None) -> None:
+    def iteration(self, info: dict, validation: float | None = None, *, stack: float | None = None,
+                  stack_folds: int = 0) -> None:
         """After a PPO iteration: ``info`` from :meth:`~modsnake_warp.train.ppo.PPOTrainer.learn`,
-        ``validation`` the validation success if it was judged this iteration."""
+        ``validation`` the validation success if it was judged this iteration, ``stack`` the θ = 0 stack's of
+        ``stack_folds`` folds beside it (layer 1's ``stack_validation``)."""
         it = info["iteration"]
         if info["train_success"] is not None:
             self._train_success = info["train_success"]
@@ -46,6 +48,8 @@ class Progress:
         eta = (info["wall_s"] - self.wall0) / done * (self.end_it - it)
         train = "  n/a " if self._train_success is None else f"{100 * self._train_success:5.1f}%"
         held = "" if validation is None else f"  validation {100 * validation:5.1f}%"
+        if held and stack is not None:
+            held += f" ({stack_folds} folds at θ = 0: {100 * stack:.1f}%)"
         if held or done == 1 or it % 10 == 0:
             self.say(f"it {it:4d}/{self.end_it}  steps {fmt_steps(info['env_steps']):>6}  train-success {train}"
                      f"{held}  reward {info['mean_reward']:+.3f}  {rate / 1e3:.1f}k steps/s  ETA {fmt_time(eta)}")

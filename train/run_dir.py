@@ -23,6 +23,12 @@ LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
 RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads")
 
 
+def selection_score(entry: dict) -> float:
+    """What keep_best ranks a validation ``entry`` of a run's history by: the θ = 0 stack's success where the run
+    judged one (the local preset's ``stack_validation``), else its own success rate."""
+    return entry.get("stack_success_rate", entry["success_rate"])
+
+
 class RunDir:
     """The directory ``path`` of one run (written by rank 0 only under torchrun)."""
 
@@ -111,7 +117,7 @@ class RunDir:
         if not os.path.isfile(self.best_checkpoint):
             return -1.0, None
         saved_at = checkpoint_iteration(self.best_checkpoint)
-        rates = {h["iteration"]: h["success_rate"] for h in state.history}
+        rates = {h["iteration"]: selection_score(h) for h in state.history}
         if saved_at is not None and saved_at <= state.iteration and saved_at in rates \
                 and rates[saved_at] >= max(rates.values()):
             return rates[saved_at], saved_at
