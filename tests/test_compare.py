@@ -366,6 +366,26 @@ def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):
     assert _same_run(a3c, other, "a3c") and not _same_run(flat, other, "flat")
 
 
+def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_path, monkeypatch):
+    """A finished reuse run records how its layer 1 chose the fold (the local preset's stack_validation); one
+    recorded before that key existed chose on the one fold. Either is read back only under the same setting."""
+    from modsnake_warp.compare.methods import _layer2_settings
+    from modsnake_warp.train import local as local_preset
+
+    cfg = config_from_flags(True, methods=("reuse",))
+    d = str(tmp_path / "r")
+    _write_run(d, "reuse", 0, [(0, 0.0), (1000, 0.5)], budget=cfg.budget // U, eval_every=cfg.eval_every,
+               eval_episodes=cfg.eval_episodes, quick=True, layer2=_layer2_settings(cfg))
+    done = json.load(open(os.path.join(run_dir(d, "reuse", 0), "curve.json")))
+    for k in ("budget", "eval_every", "eval_episodes", "num_envs"):
+        done[k] = getattr(cfg, k)
+    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 0)
+    assert _same_run(done, cfg, "reuse")  # no record: the one fold, as today's preset
+    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 2)
+    assert not _same_run(done, cfg, "reuse")
+    assert _same_run({**done, "layer1": {"stack_validation": 2}}, cfg, "reuse")
+
+
 def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):
     """A trained fold policy can put reuse_pretrained at 90 % before any layer-2 step: steps_flat / steps is
     unbounded (not a division by zero), the tables say so and the scaling figure still draws."""

@@ -43,6 +43,14 @@ def _layer2_settings(cfg: CompareConfig) -> dict:
     return {"reuse": ReuseConfig.from_dict(preset["reuse"]).to_dict(), "hidden_dims": list(actor["hidden_dims"])}
 
 
+def _layer1_settings(cfg: CompareConfig) -> dict:
+    """What a reuse run's layer 1 chose its fold by beyond RUN_FIELDS: the local preset's ``stack_validation``
+    (a run recorded before it existed chose on the one fold: 0)."""
+    from ..train.driver import resolve_preset
+
+    return {"stack_validation": resolve_preset("local", _local_overrides(cfg), 0).get("stack_validation", 0)}
+
+
 def _layer2(out: str, local_dir: str, cfg: CompareConfig, seed: int, device: str, say, offset: int) -> tuple:
     """Layer 2 over the frozen policy in ``local_dir`` for the whole iterations left of the budget after
     ``offset`` steps: (its Curve, its metrics)."""

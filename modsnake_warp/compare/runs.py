@@ -10,7 +10,7 @@ import subprocess
 import time
 
 from .config import CompareConfig, _fields_of, _recorded, run_dir, snake_of, split_method
-from .methods import RUNNERS, _layer2_settings
+from .methods import RUNNERS, _layer1_settings, _layer2_settings
 from .report import report
 
 
@@ -20,8 +20,9 @@ def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
         return False
     if base in ("reuse", "reuse_pretrained") and done.get("layer2") != _layer2_settings(cfg):
         return False  # run with another layer-2 preset (e.g. before ik_local became the default anchor)
-    if base == "reuse":
-        return done.get("local_iterations") == cfg.local_iterations
+    if base == "reuse":  # the same layer-1 length, and its fold chosen the same way
+        return (done.get("local_iterations") == cfg.local_iterations
+                and done.get("layer1", {"stack_validation": 0}) == _layer1_settings(cfg))
     if base == "reuse_pretrained":
         return cfg.local_dir is not None and done.get("local_dir") == os.path.abspath(cfg.local_dir)
     if base == "ik":
@@ -54,7 +55,8 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
                eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
                num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None,
                k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device,
-               **({"layer2": _layer2_settings(cfg)} if base in ("reuse", "reuse_pretrained") else {}))
+               **({"layer2": _layer2_settings(cfg)} if base in ("reuse", "reuse_pretrained") else {}),
+               **({"layer1": _layer1_settings(cfg)} if base == "reuse" else {}))
     write_json(path, res)
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
         f"{res['env_steps'] / 1e6:.2f}M steps ({res['total_wall_s']:.0f} s)")
