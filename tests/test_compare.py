@@ -245,8 +245,10 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
     from modsnake_warp.policy_io import load_policy_dir
     from modsnake_warp.train import driver as training
+    from modsnake_warp.train import local as local_preset
 
     monkeypatch.setattr(cmp_config, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
+    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 0)  # layer 1 keeps its best one-fold validation
     calls = []
 
     def rigged(env, act):  # the first validation of layer 1 (iteration 1) scores 100 %: it becomes the best

@@ -18,7 +18,7 @@ from modsnake_warp.envs import LocalReachEnv
 from modsnake_warp.train.ppo import PPOTrainer
 from modsnake_warp.train.presets import load_preset
 
-TINY = {"num_envs": 8, "eval_every": 1, "eval_episodes": 8}
+TINY = {"num_envs": 8, "eval_every": 1, "eval_episodes": 8, "stack_validation": 0}  # keep_best on the one fold
 TINY_ARGS = ["--num-envs", "16", "--iterations", "1", "--set", "eval_episodes=16"]
 
 

@@ -45,10 +45,10 @@ def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkey
     assert m["history"][0]["stack_mean_final_distance_m"] != pytest.approx(got, rel=1e-6)  # another policy
 
 
-def test_without_it_validation_is_the_one_fold(tmp_path):
+def test_with_it_off_validation_is_the_one_fold(tmp_path):
     from modsnake_warp.train.driver import train_local
 
-    m = train_local(str(tmp_path / "l"), overrides=TINY, iterations=2, quiet=True)
+    m = train_local(str(tmp_path / "l"), overrides={**TINY, "stack_validation": 0}, iterations=2, quiet=True)
     assert m["selected_by"] == "validation"
     assert all("stack_success_rate" not in h for h in m["history"])
 

@@ -145,8 +145,8 @@ def test_keep_best_exports_the_best_validated_policy(tmp_path, monkeypatch):
 
     monkeypatch.setattr(training, "run_episodes", fake)
     out = str(tmp_path / "best")
-    m = training.train_local(out, overrides={"num_envs": 8, "iterations": 3, "eval_every": 1, "eval_episodes": 8},
-                             quiet=True)
+    m = training.train_local(out, overrides={"num_envs": 8, "iterations": 3, "eval_every": 1, "eval_episodes": 8,
+                                             "stack_validation": 0}, quiet=True)
     assert m["selected_iteration"] == 2 and [h["success_rate"] for h in m["history"]] == [0.5, 0.9, 0.3]
     best = torch.load(os.path.join(out, "model_best.pt"), weights_only=False)
     last = torch.load(os.path.join(out, "model.pt"), weights_only=False)

@@ -272,11 +272,16 @@ def _stack_probe(plan: StagePlan, device: str):
     folds = plan.preset.get("stack_validation", 0)
     if not folds:
         return None
+    import dataclasses
+
     from modsnake_warp.envs.stack_probe import StackProbe
 
     glob = resolve_preset("global", {})
-    return StackProbe(plan.spec.replace(n=folds), plan.reach, ReachConfig.from_dict(glob["reach"]),
-                      ReuseConfig.from_dict(glob["reuse"]), plan.preset["eval_episodes"], device, seed=VALIDATION_SEED)
+    reuse = ReuseConfig.from_dict(glob["reuse"])
+    if plan.reach.action_mode == "absolute":  # the taper scales delta actions; ReuseEnv refuses it on absolute ones
+        reuse = dataclasses.replace(reuse, taper=0.0)
+    return StackProbe(plan.spec.replace(n=folds), plan.reach, ReachConfig.from_dict(glob["reach"]), reuse,
+                      plan.preset["eval_episodes"], device, seed=VALIDATION_SEED)
 
 
 class _Iterations:

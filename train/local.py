@@ -13,8 +13,10 @@ PRESET = {
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
     # 0: validation is the one fold. N >= 2: each validation also runs the policy at theta = 0 on N folds (the global
     # preset's anchors, taper and episode; validation goals) and keep_best keeps the best of *that*: a fold as good
-    # alone as another can stack 10 points worse (docs/lab/main_job.md).
-    "stack_validation": 0,
+    # alone as another can stack 10 points worse. Measured (docs/lab/layer2.md §24, CPU, seeds 0 / 1 / 2): the
+    # 2-fold theta = 0 held-out 97.2 -> 97.6 %, 93.3 -> 94.8 %, validation 86.0 -> 89.1 %; the fold alone 97.9 ->
+    # 97.2 %, 95.4 -> 95.5 %, validation 97.8 -> 96.7 %. About 2.6 s per validation on 2 CPU cores.
+    "stack_validation": 2,
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.
