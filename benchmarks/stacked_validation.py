@@ -5,8 +5,8 @@ with θ = 0 on an n-fold stack judged beside the one-fold validation (issue 29 l
                                             [--iterations 300] [--set KEY=VALUE ...] [--json FILE]
 
 Every ``--every`` iterations the in-training actor drives every fold of the n-fold snake with θ = 0 (the global
-preset's anchor, taper and episode: what layer 2 starts from) on validation goals; the one-fold validation is
-the run's own (its history). Prints and writes one JSON record: per checkpoint, the one-fold and the stacked
+preset's anchor, taper and episode: what layer 2 starts from) on validation goals, beside the one-fold validation:
+the run's own ``preset.stack_validation`` at that many folds (so the kept iterate is the one that stacks best). Prints and writes one JSON record: per checkpoint, the one-fold and the stacked
 success. Validation goals only: this chooses, it does not report a held-out figure.
 """
 
@@ -27,36 +27,27 @@ def main():
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a local preset override")
     p.add_argument("--json", default=None, help="also write the record here")
     args = p.parse_args()
+    if not 1 <= args.folds <= 16:
+        p.error(f"--folds: got {args.folds}, allowed: 1..16")
 
-    from modsnake_warp.curves import Curve
-    from modsnake_warp.envs import ReachConfig, ReuseConfig
-    from modsnake_warp.envs.stack_probe import StackProbe
-    from modsnake_warp.evaluate import VALIDATION_SEED
     from modsnake_warp.runtime import parse_sets, setup_runtime
-    from modsnake_warp.spec import SnakeSpec
-    from modsnake_warp.train.driver import resolve_preset, train_local
+    from modsnake_warp.train.driver import train_local
 
     setup_runtime("cpu")
     overrides = parse_sets(args.set)
-    local = resolve_preset("local", overrides, args.seed, iterations=args.iterations)
-    glob = resolve_preset("global", {}, args.seed)
-    spec = SnakeSpec.from_dict({**local["spec"], "n": args.folds})
-    probe = StackProbe(spec, ReachConfig.from_dict(local["reach"]), ReachConfig.from_dict(glob["reach"]),
-                       ReuseConfig.from_dict(glob["reuse"]), args.episodes, "cpu", seed=VALIDATION_SEED)
-
-    per_it = local["num_envs"] * local["runner"]["num_steps_per_env"]
-    curve = Curve(args.every * per_it, args.episodes, rewards=False, phase=f"theta = 0, {args.folds} folds",
-                  evaluate=probe)
-    m = train_local(args.out, overrides=overrides, seed=args.seed, iterations=args.iterations, curve=curve, force=True)
-    one = {h["iteration"]: h["success_rate"] for h in m["history"]}
-    rows = [{"iteration": pt["env_steps"] // per_it, "one_fold_validation": one.get(pt["env_steps"] // per_it),
-             f"stack_{args.folds}_validation": pt["success_rate"]} for pt in curve.points]
+    # the run's own stacked validation (preset.stack_validation) at every validation, one per --every iterations
+    judged = {"stack_validation": args.folds, "eval_every": args.every, "eval_episodes": args.episodes}
+    m = train_local(args.out, overrides={**overrides, **judged}, seed=args.seed, iterations=args.iterations,
+                    force=True)
+    rows = [{"iteration": h["iteration"], "one_fold_validation": h["success_rate"],
+             f"stack_{args.folds}_validation": h["stack_success_rate"]} for h in m["history"]]
     record = {"what": f"layer 1 (local preset, seed {args.seed}) with theta = 0 on {args.folds} folds judged every "
                       f"{args.every} iterations on {args.episodes} validation goals",
               "command": "python benchmarks/stacked_validation.py " + " ".join(
                   [f"--out {args.out}", f"--seed {args.seed}", f"--folds {args.folds}", f"--every {args.every}",
                    f"--episodes {args.episodes}"] + [f"--set {s}" for s in args.set]),
               "overrides": overrides, "selected_iteration": m["selected_iteration"],
+              "selected_by": m["selected_by"],
               "held_out_one_fold": m["success_rate"], "train_wall_s": m["train_wall_s"], "checkpoints": rows}
     print(json.dumps(record))
     if args.json:

@@ -266,22 +266,26 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
 
 
 def _stack_probe(plan: StagePlan, device: str):
-    """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0):
-    the fold spec's snake on that many folds under the default global preset's task (its anchors, taper and
-    episode), the run's validation goals."""
+    """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0)."""
     folds = plan.preset.get("stack_validation", 0)
-    if not folds:
-        return None
+    return stack_probe(plan.spec, plan.reach, folds, plan.preset["eval_episodes"], device) if folds else None
+
+
+def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: int, device: str,
+                seed: int = VALIDATION_SEED):
+    """A :class:`~modsnake_warp.envs.stack_probe.StackProbe` of a layer-1 run (its fold ``fold_spec``, its task
+    ``reach``): that fold on ``folds`` folds under the default global preset's task (its anchors, taper and
+    episode), ``episodes`` goals of stream ``seed`` (validation by default)."""
     import dataclasses
 
     from modsnake_warp.envs.stack_probe import StackProbe
 
     glob = resolve_preset("global", {})
     reuse = ReuseConfig.from_dict(glob["reuse"])
-    if plan.reach.action_mode == "absolute":  # the taper scales delta actions; ReuseEnv refuses it on absolute ones
+    if reach.action_mode == "absolute":  # the taper scales delta actions; ReuseEnv refuses it on absolute ones
         reuse = dataclasses.replace(reuse, taper=0.0)
-    return StackProbe(plan.spec.replace(n=folds), plan.reach, ReachConfig.from_dict(glob["reach"]), reuse,
-                      plan.preset["eval_episodes"], device, seed=VALIDATION_SEED)
+    return StackProbe(fold_spec.replace(n=folds), reach, ReachConfig.from_dict(glob["reach"]), reuse, episodes,
+                      device, seed=seed)
 
 
 class _Iterations:
@@ -290,7 +294,6 @@ class _Iterations:
 
     def __init__(self, plan: StagePlan, s: _Session, *, device: str, main: bool, curve, progress: Progress):
         self.plan, self.s, self.main, self.curve, self.progress = plan, s, main, curve, progress
-        self.stack = None  # the θ = 0 stack's success of this iteration's validation (preset.stack_validation)
         trainer = s.trainer
         self.end_it = trainer.state.iteration + plan.preset["iterations"]
         if curve is not None and main:
@@ -301,10 +304,11 @@ class _Iterations:
             curve.start(trainer.policy(), trainer.state.wall_s)
         progress.begin(trainer.state.iteration, self.end_it, trainer.state.wall_s)
         if main and plan.preset.get("eval_start") and trainer.state.iteration == 0:
-            progress.say(f"validation of the starting policy (iteration 0): {100 * self.validate(trainer):.1f}%")
+            progress.say(f"validation of the starting policy (iteration 0): {100 * self.validate(trainer)['success_rate']:.1f}%")
 
-    def validate(self, tr) -> float:
-        """One validation evaluation, recorded in the history; the best one's weights saved to model_best.pt."""
+    def validate(self, tr) -> dict:
+        """One validation evaluation, recorded in the history (and returned: its entry); the best one's weights
+        saved to model_best.pt."""
         policy = tr.policy()
         res = run_episodes(self.s.eval_env, lambda obs: policy(obs))
         entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
@@ -313,13 +317,12 @@ class _Iterations:
             stack = self.s.stack_probe(policy)
             entry.update(stack_success_rate=stack["success_rate"],
                          stack_mean_final_distance_m=stack["mean_final_distance_m"])
-            self.stack = stack["success_rate"]
         tr.state.history.append(entry)
         best, score = self.s.best, selection_score(entry)
         if self.plan.preset["keep_best"] and score > best[0]:
             tr.save(self.plan.run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best
             best[:] = [score, tr.state.iteration]
-        return res["success_rate"]
+        return entry
 
     def __call__(self, tr, info) -> None:
         it = info["iteration"]
@@ -329,11 +332,10 @@ class _Iterations:
         if self.curve is not None:
             self.curve.after_iteration(tr.policy(), info, last=it == self.end_it)
         every = preset["eval_every"]
-        self.stack = None
-        validation = self.validate(tr) if (every and it % every == 0) or it == self.end_it else None
+        entry = self.validate(tr) if (every and it % every == 0) or it == self.end_it else {}
         if it % preset["runner"]["save_interval"] == 0:
             tr.save(self.plan.run.checkpoint)
-        self.progress.iteration(info, validation, stack=self.stack,
+        self.progress.iteration(info, entry.get("success_rate"), stack=entry.get("stack_success_rate"),
                                 stack_folds=preset.get("stack_validation", 0))
 
 
