@@ -99,6 +99,20 @@ def test_adopt_best_keeps_the_runs_own_best(tmp_path):
     assert run.adopt_best(TrainState(iteration=2, history=history)) == (-1.0, None)
 
 
+def test_adopt_best_ranks_by_the_stack_where_the_run_judged_one(tmp_path):
+    """A run with stack_validation kept its best 2-fold stack, not its best fold: a resume must keep that file."""
+    from modsnake_warp.train.ppo import TrainState
+    from modsnake_warp.train.run_dir import RunDir
+
+    run = RunDir(str(tmp_path))
+    history = [{"iteration": 1, "success_rate": 0.9, "stack_success_rate": 0.5},
+               {"iteration": 2, "success_rate": 0.7, "stack_success_rate": 0.8}]
+    for saved_at, kept in ((2, True), (1, False)):  # the stack's best / the one fold's best
+        torch.save({"infos": {"train_state": {"iteration": saved_at}}}, run.best_checkpoint)
+        got = run.adopt_best(TrainState(iteration=2, history=history))
+        assert (got == (0.8, 2)) == kept and os.path.isfile(run.best_checkpoint) == kept
+
+
 def test_ctrl_c_writes_the_best_validated_policy(tmp_path, monkeypatch):
     from modsnake_warp.train.driver import train_local
 
