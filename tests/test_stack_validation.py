@@ -60,3 +60,25 @@ def test_stack_validation_refuses_what_it_cannot_run(tmp_path):
         train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation": 17}, iterations=1, quiet=True)
     with pytest.raises(ConfigError, match=r"preset: unknown key 'stack_validation'"):
         train_global(str(tmp_path / "b"), str(tmp_path / "a"), overrides={"stack_validation": 2}, quiet=True)
+
+
+def test_the_probe_of_an_absolute_action_fold_runs_it_without_the_taper():
+    """The global task's taper would pull an absolute fold's targets to mid-range (ReuseEnv refuses it): the probe,
+    which compare's layer-1 curve and layer 1's selection share, judges such a fold as a ReuseEnv without it does."""
+    import torch
+
+    from modsnake_warp import SnakeSpec
+    from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
+    from modsnake_warp.envs.local_policy import RandomLocal
+    from modsnake_warp.envs.stack_probe import StackProbe
+    from modsnake_warp.evaluate import VALIDATION_SEED, run_episodes
+
+    torch.manual_seed(0)
+    spec, task = SnakeSpec(n=2), ReachConfig(episode_s=0.2)
+    fold = RandomLocal(spec, "cpu", hidden_dims=[8], reach=ReachConfig(action_mode="absolute"))
+    with pytest.raises(ConfigError, match="ReuseConfig.taper"):
+        ReuseEnv(spec, fold, task.held_out(), ReuseConfig(taper=0.2), 8, "cpu", seed=VALIDATION_SEED)
+    got = StackProbe(spec, fold.reach, task, ReuseConfig(taper=0.2), 8, "cpu", seed=VALIDATION_SEED).judge(fold.policy)
+    env = ReuseEnv(spec, fold, task.held_out(), ReuseConfig(taper=0.0), 8, "cpu", seed=VALIDATION_SEED)
+    want = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
+    assert got["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)

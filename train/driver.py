@@ -275,17 +275,13 @@ def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: 
                 seed: int = VALIDATION_SEED):
     """A :class:`~modsnake_warp.envs.stack_probe.StackProbe` of a layer-1 run (its fold ``fold_spec``, its task
     ``reach``): that fold on ``folds`` folds under the default global preset's task (its anchors, taper and
-    episode), ``episodes`` goals of stream ``seed`` (validation by default)."""
-    import dataclasses
-
+    episode; no taper over an absolute-action fold), ``episodes`` goals of stream ``seed`` (validation by
+    default)."""
     from modsnake_warp.envs.stack_probe import StackProbe
 
     glob = resolve_preset("global", {})
-    reuse = ReuseConfig.from_dict(glob["reuse"])
-    if reach.action_mode == "absolute":  # the taper scales delta actions; ReuseEnv refuses it on absolute ones
-        reuse = dataclasses.replace(reuse, taper=0.0)
-    return StackProbe(fold_spec.replace(n=folds), reach, ReachConfig.from_dict(glob["reach"]), reuse, episodes,
-                      device, seed=seed)
+    return StackProbe(fold_spec.replace(n=folds), reach, ReachConfig.from_dict(glob["reach"]),
+                      ReuseConfig.from_dict(glob["reuse"]), episodes, device, seed=seed)
 
 
 class _Iterations:

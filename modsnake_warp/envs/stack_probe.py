@@ -8,6 +8,8 @@ layer 1 can choose its checkpoint on it (the local preset's ``stack_validation``
 
 from __future__ import annotations
 
+import dataclasses
+
 from ..evaluate import run_episodes
 from .config import ReachConfig, ReuseConfig
 from .reuse import ReuseEnv
@@ -35,10 +37,14 @@ class LiveLocal:
 class StackProbe:
     """θ = 0 episodes of a fold policy on ``spec`` (n folds) under the layer-2 task ``reach`` / ``reuse`` (the
     global preset's: anchor, taper, episode length), ``episodes`` goals of goal stream ``seed``; the policy is the
-    layer-1 run's live actor (:meth:`__call__`) or a fixed local policy (:meth:`judge`)."""
+    layer-1 run's live actor (:meth:`__call__`) or a fixed local policy (:meth:`judge`). Over a fold with absolute
+    actions the taper is off: it scales the local action toward 0, the joints' mid-range on absolute targets (and
+    ReuseEnv refuses it there)."""
 
     def __init__(self, spec, local_reach: ReachConfig, reach: ReachConfig, reuse: ReuseConfig, episodes: int,
                  device: str, seed: int):
+        if local_reach.action_mode == "absolute":
+            reuse = dataclasses.replace(reuse, taper=0.0)
         self.live = LiveLocal(local_reach)
         self.env = ReuseEnv(spec, self.live, reach.held_out(), reuse, episodes, device, seed=seed)
 
