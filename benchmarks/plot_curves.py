@@ -24,7 +24,8 @@ def main(argv=None) -> int:
     runs = {}
     for path in a.curves:
         try:
-            c = json.load(open(path))
+            with open(path) as f:
+                c = json.load(f)
             runs[(c["method"], c["seed"])] = c
         except (OSError, ValueError, KeyError) as e:
             print(f"curves: {path} is not a finished compare run's curve.json ({e})", file=sys.stderr)
