@@ -21,6 +21,7 @@ class Curve:
         self.points: list[dict] = []  # {"env_steps", "success_rate", "mean_final_distance_m", "train_wall_s", "phase"}
         self.rewards: list[dict] = []  # {"env_steps", "task_reward"}
         self._next = (self.offset // self.every + 1) * self.every
+        self._keep: tuple[str, dict] | None = None  # (path, what the run is): see keep_in
 
     def due(self, stage_steps: int) -> bool:
         """Whether a held-out evaluation is due after ``stage_steps`` steps of this stage."""
@@ -55,3 +56,29 @@ class Curve:
         if self.due(info["env_steps"]) or (last and self.points[-1]["env_steps"] < self.offset + info["env_steps"]):
             assert self.evaluate is not None, "Curve.evaluate: unset (the training stage binds one)"
             self.record(info["env_steps"], self.evaluate(policy), info["wall_s"])
+        if self._keep is not None:
+            from .policy_io import write_json
+
+            path, meta = self._keep
+            write_json(path, {**meta, "stage_steps": int(info["env_steps"]), "points": self.points,
+                              "rewards": self.rewards})
+
+    # ------------------------------------------------------------------ a run killed and resumed
+    def keep_in(self, path: str, meta: dict) -> None:
+        """After every iteration write the points and rewards so far to ``path``, with ``meta`` (what the run is)
+        and ``stage_steps`` (the stage's steps at that iteration): what :meth:`restore` continues from when a killed
+        run is resumed from its last checkpoint. Written before that iteration's checkpoint, so the file always
+        reaches at least as far as the checkpoint does."""
+        self._keep = (path, dict(meta))
+
+    def restore(self, saved: dict, stage_steps: int) -> None:
+        """Continue the curve of a killed run (``saved``: what :meth:`keep_in` wrote) from its checkpoint at
+        ``stage_steps`` steps of this stage: the points and rewards up to there, the next evaluation due where it
+        was; the rest is recorded again as the resumed run gets there."""
+        upto = self.offset + int(stage_steps)
+        if int(saved["stage_steps"]) < int(stage_steps):
+            raise ValueError(f"Curve.restore: the saved curve reaches {saved['stage_steps']} steps, the checkpoint "
+                             f"{stage_steps}: it cannot be continued")
+        self.points = [p for p in saved["points"] if p["env_steps"] <= upto]
+        self.rewards = [r for r in saved["rewards"] if r["env_steps"] <= upto]
+        self.mark(stage_steps)

@@ -420,3 +420,53 @@ def test_ik_method_is_the_textbook_ceiling_with_no_env_steps(tmp_path):
     assert run["env_steps"] == 0 and [p["env_steps"] for p in run["points"]] == [0]
     assert run["final_success_rate"] == 1.0 and run["median_final_distance_m"] < 1e-3
     assert os.path.isfile(os.path.join(out, "success.png"))
+
+
+def test_a_killed_flat_run_continues_from_its_checkpoint_with_its_curve(tmp_path, monkeypatch):
+    """A flat PPO run killed part way (an error after iteration 7, checkpoints every 4 iterations) continues on the
+    next compare from its checkpoint at iteration 4: the held-out points up to there are kept as they were, the one
+    judged after the checkpoint (iteration 6) is judged again, the later ones fall where an unbroken run's do (the
+    rule written out here), every iteration's reward once, the budget's env steps. Another run's curve is not
+    continued."""
+    from modsnake_warp.compare import methods as cmp_methods
+
+    real = cmp_methods._ppo_overrides
+    monkeypatch.setattr(cmp_methods, "_ppo_overrides", lambda cfg: {**real(cfg), "runner": {"save_interval": 4}})
+    after = Curve.after_iteration
+
+    def killed_after_7(self, policy, info, last=False):
+        after(self, policy, info, last)
+        if info["iteration"] == 7:
+            raise RuntimeError("killed")
+
+    monkeypatch.setattr(Curve, "after_iteration", killed_after_7)
+    cfg = CompareConfig(budget=4000, eval_every=1000, eval_episodes=16, quick=True, methods=("flat",), seeds=(0,))
+    out = str(tmp_path / "a")
+    with pytest.raises(RuntimeError, match="killed"):
+        run_one(out, cfg, "flat", 0, "cpu")
+    monkeypatch.setattr(Curve, "after_iteration", after)
+    where = run_dir(out, "flat", 0)
+    kept = json.load(open(os.path.join(where, "curve_partial.json")))
+    assert not os.path.isfile(os.path.join(where, "curve.json"))
+    meta = {k: v for k, v in kept.items() if k not in ("stage_steps", "points", "rewards")}
+    assert cmp_methods._resume_point(where, Curve(1000, 16), {**meta, "budget": 9999}, print) == 0  # another run's
+    assert cmp_methods._resume_point(where, Curve(1000, 16), meta, print) == 4
+
+    res = run_one(out, cfg, "flat", 0, "cpu")
+    per_it = 16 * 24  # quick: 16 worlds x 24 steps
+    its = 4000 // per_it
+    expected, due = [0], 1000  # the unbroken schedule: the first iteration at or past each 1000 steps, and the last
+    for i in range(1, its + 1):
+        if i * per_it >= due:
+            expected.append(i * per_it)
+            due = (i * per_it // 1000 + 1) * 1000
+    if expected[-1] != its * per_it:
+        expected.append(its * per_it)
+    assert [p["env_steps"] for p in res["points"]] == expected
+    assert [p["env_steps"] for p in kept["points"]] == expected[:3]  # 0, iterations 3 and 6
+    assert res["points"][:2] == kept["points"][:2]  # kept, not judged again
+    assert [r["env_steps"] for r in res["rewards"]] == [i * per_it for i in range(1, its + 1)]
+    assert res["env_steps"] == its * per_it
+    sessions = json.load(open(os.path.join(where, "config.json")))["sessions"]
+    assert [s["from_iteration"] for s in sessions] == [0, 4]
+    assert not os.path.isfile(os.path.join(where, "curve_partial.json"))  # curve.json holds it all

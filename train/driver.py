@@ -297,7 +297,8 @@ class _Iterations:
                 curve_env = make_env(plan.stage, plan.spec, plan.config, curve.episodes, device, HELD_OUT_SEED,
                                      plan.local, held_out=True)
                 curve.evaluate = lambda pol: run_episodes(curve_env, lambda obs: pol(obs))
-            curve.start(trainer.policy(), trainer.state.wall_s)
+            if not curve.points:  # a resumed run's curve (Curve.restore) has its start point already
+                curve.start(trainer.policy(), trainer.state.wall_s)
         progress.begin(trainer.state.iteration, self.end_it, trainer.state.wall_s)
         if main and plan.preset.get("eval_start") and trainer.state.iteration == 0:
             progress.say(f"validation of the starting policy (iteration 0): {100 * self.validate(trainer)['success_rate']:.1f}%")

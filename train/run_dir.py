@@ -170,15 +170,23 @@ def _same_bytes(a: str, b: str) -> bool:
         return fa.read() == fb.read()
 
 
-def checkpoint_iteration(path: str) -> int | None:
-    """The iteration a checkpoint written by PPOTrainer.save was saved at (its TrainState), None if unreadable."""
+def checkpoint_state(path: str) -> dict | None:
+    """The TrainState (as a dict) a checkpoint written by PPOTrainer.save holds, None if unreadable."""
     import torch
 
     try:
         ck = torch.load(path, map_location="cpu", weights_only=False)
-        return int(ck["infos"]["train_state"]["iteration"])
+        state = dict(ck["infos"]["train_state"])
+        state["iteration"], state["env_steps"] = int(state["iteration"]), int(state["env_steps"])
+        return state
     except Exception:  # a truncated or foreign file: treated as stale by the caller
         return None
+
+
+def checkpoint_iteration(path: str) -> int | None:
+    """The iteration a checkpoint written by PPOTrainer.save was saved at (its TrainState), None if unreadable."""
+    state = checkpoint_state(path)
+    return None if state is None else int(state["iteration"])
 
 
 def recorded_env_steps(policy_dir: str):

@@ -124,7 +124,39 @@ def _run_reuse_pretrained(out: str, cfg: CompareConfig, seed: int, device: str, 
             "local_env_steps": recorded_env_steps(local_dir), "train_wall_s": gm["train_wall_s"]}
 
 
-def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:
+#: The file a resumable run keeps its curve in while it trains (Curve.keep_in); removed once curve.json is written.
+PARTIAL = "curve_partial.json"
+
+
+def _resume_point(out: str, curve, meta: dict, say) -> int:
+    """The iteration to continue a killed run in ``out`` from: its checkpoint's, when the curve it kept
+    (:data:`PARTIAL`) was made by this very run (``meta``: the settings run_one keys finished runs by) and reaches
+    the checkpoint; ``curve`` then holds the points up to there. 0: nothing to continue, start afresh."""
+    import json
+
+    from ..train.run_dir import checkpoint_state
+
+    path, ckpt = os.path.join(out, PARTIAL), os.path.join(out, "model.pt")
+    if not (os.path.isfile(path) and os.path.isfile(ckpt)):
+        return 0
+    try:
+        with open(path) as f:
+            saved = json.load(f)
+    except (OSError, ValueError):
+        return 0
+    state = checkpoint_state(ckpt)
+    if ({k: saved.get(k) for k in meta} != meta or state is None or not state["iteration"]
+            or int(saved.get("stage_steps", -1)) < int(state["env_steps"])):
+        return 0
+    curve.restore(saved, state["env_steps"])
+    say(f"[compare] {meta['method']} seed {meta['seed']}: resuming the killed run at iteration {state['iteration']} "
+        f"({state['env_steps'] / 1e6:.2f}M steps, {len(curve.points)} held-out points kept)")
+    return int(state["iteration"])
+
+
+def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say, meta: dict | None = None) -> dict:
+    """Flat PPO under the budget. With ``meta`` (run_one's settings of this run) the run is resumable: its curve is
+    kept in :data:`PARTIAL` as it trains, and a run killed before it finished continues from its last checkpoint."""
     from ..curves import Curve
     from ..train.driver import resolve_preset, train_stage
 
@@ -132,9 +164,15 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict
     preset = resolve_preset("flat", overrides, seed)
     its = iterations_within(cfg.budget, preset["num_envs"] * preset["runner"]["num_steps_per_env"], "flat PPO")
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
-    say(f"[compare] flat seed {seed}: {its} iterations -> {out}")
-    m = train_stage("flat", out, device=device, overrides={**overrides, "eval_every": 0}, seed=seed, iterations=its,
-                    curve=curve, force=True)
+    done = _resume_point(out, curve, meta, say) if meta is not None else 0
+    done = done if done < its else 0  # killed after its last iteration: train it again rather than 0 iterations
+    if done == 0:
+        curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
+    if meta is not None:
+        curve.keep_in(os.path.join(out, PARTIAL), meta)
+    say(f"[compare] flat seed {seed}: {its - done} iterations -> {out}")
+    m = train_stage("flat", out, device=device, overrides={**overrides, "eval_every": 0}, seed=seed,
+                    iterations=its - done, curve=curve, force=not done, resume=bool(done))
     return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
             "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
 
@@ -233,7 +271,9 @@ def _runner_of(stage: Stage):
 
 
 #: Method name -> ``runner(out, cfg, seed, device, say) -> curve dict``; reuse_pretrained is the reuse method's
-#: layer 2 alone (its stage is the same as reuse's last one).
+#: layer 2 alone (its stage is the same as reuse's last one). The RESUMABLE ones also take ``meta=`` (run_one's
+#: settings of the run) and continue a killed run from its last checkpoint.
+RESUMABLE = ("flat",)
 RUNNERS = {**{e.compare_method: _runner_of(e) for e in STAGES.values() if e.compare_method},
            "reuse_pretrained": _run_reuse_pretrained, "ik": _run_ik,
            **{m: _skrl_runner(m) for m in ("skrl_ppo", "mappo", "ippo")}}

@@ -10,7 +10,7 @@ import subprocess
 import time
 
 from .config import CompareConfig, _fields_of, _recorded, run_dir, snake_of, split_method
-from .methods import RUNNERS, _layer1_settings, _layer2_settings
+from .methods import PARTIAL, RESUMABLE, RUNNERS, _layer1_settings, _layer2_settings
 from .report import report
 
 
@@ -33,7 +33,8 @@ def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
 
 
 def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, say=print) -> dict:
-    """Train ``method`` with ``seed`` under ``cfg``'s budget (skipped if its curve.json exists); returns it."""
+    """Train ``method`` with ``seed`` under ``cfg``'s budget (skipped if its curve.json exists; a RESUMABLE method
+    killed part way continues from its checkpoint); returns its curve record."""
     from ..policy_io import write_json
 
     where = run_dir(out, method, seed)
@@ -48,16 +49,19 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
             say(f"[compare] {method} seed {seed}: done before, reading {path}")
             return done
     os.makedirs(where, exist_ok=True)
-    t0 = time.time()
-    res = RUNNERS[base](where, cfg, seed, device, say)
     spec = snake_of(cfg)
-    res.update(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
-               eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
-               num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None,
-               k=spec.k, dof=spec.dof, total_wall_s=round(time.time() - t0, 1), device=device,
+    # What a finished run is keyed by (_same_run), recorded in its curve.json and in a resumable run's partial one.
+    settings = dict(method=method, seed=seed, budget=cfg.budget, eval_every=cfg.eval_every, quick=cfg.quick,
+                    eval_episodes=cfg.eval_episodes, local_iterations=cfg.local_iterations, folds=cfg.folds,
+                    num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None, k=spec.k, dof=spec.dof)
+    t0 = time.time()
+    res = RUNNERS[base](where, cfg, seed, device, say, **({"meta": settings} if base in RESUMABLE else {}))
+    res.update(**settings, total_wall_s=round(time.time() - t0, 1), device=device,
                **({"layer2": _layer2_settings(cfg)} if base in ("reuse", "reuse_pretrained") else {}),
                **({"layer1": _layer1_settings(cfg)} if base == "reuse" else {}))
     write_json(path, res)
+    if os.path.isfile(os.path.join(where, PARTIAL)):
+        os.remove(os.path.join(where, PARTIAL))  # curve.json holds it all now
     say(f"[compare] {method} seed {seed}: final held-out success {100 * res['final_success_rate']:.1f}% after "
         f"{res['env_steps'] / 1e6:.2f}M steps ({res['total_wall_s']:.0f} s)")
     return res
