@@ -17,7 +17,7 @@ import argparse
 import json
 
 from modsnake_warp.envs.config import ANCHORS
-from modsnake_warp.evaluate import add_goals_flag, goal_seed
+from modsnake_warp.evaluate import add_goals_flag, goal_seed, reach_relative_threshold
 
 MOVING = 0.1  # a fold "still moves" when its largest joint rate exceeds this [rad/s]
 
@@ -80,12 +80,16 @@ def settle_stats(local, n: int, *, episode_s: float | None = None, local_gain: f
     sub_ok = (env.sub_dist < thr).float().mean(0)  # [n]
     rate = env.sim.joint_qd.view(env.num_envs, n, -1).abs().amax(2)  # [W, n] largest joint rate per fold
     miss = env.dist > thr
+    rel = reach_relative_threshold(env.spec, thr)
     return {
         "folds": n, "anchor": anchor, "plan_every": reuse.plan_every, "plan_iterations": reuse.plan_iterations,
         "plan_chord": reuse.plan_chord, "plan_chord_gain": reuse.plan_chord_gain, "taper": reuse.taper, "stagger": stagger, "freeze_after": freeze_after,
         "episode_s": task.episode_seconds(n), "local_gain": local_gain, "episodes": episodes,
         "goal_seed": seed, "gain_profile": local.spec.gain_profile, "armature": local.spec.armature,
         "success_rate": float(1.0 - miss.float().mean()),
+        # labelled as such: the threshold per 1.2 m of arm (modsnake_warp.evaluate.reach_relative_threshold)
+        "success_rate_reach_relative": float((env.dist < rel).float().mean()),
+        "reach_relative_threshold_m": round(rel, 6),
         "fold_within_threshold_of_own_subgoal": [round(float(x), 4) for x in sub_ok],
         "median_largest_joint_rate_rad_s": [round(float(x), 4) for x in rate.median(0).values],
         "miss_while_last_fold_moves": float((miss & (rate[:, -1] > MOVING)).float().mean()),

@@ -66,7 +66,9 @@ def cmd_eval(args) -> int:
         print(json.dumps(res, indent=2))
     else:
         print(f"{res['policy']}: success {100 * res['success_rate']:.1f}% on {res['episodes']} held-out goals "
-              f"(seed {res['seed']}), mean final distance {1e3 * res['mean_final_distance_m']:.1f} mm")
+              f"(seed {res['seed']}), mean final distance {1e3 * res['mean_final_distance_m']:.1f} mm; reach-relative "
+              f"{100 * res['success_rate_reach_relative']:.1f}% (within {1e3 * res['reach_relative_threshold_m']:.0f} mm: "
+              f"the threshold per 1.2 m of arm)")
     return 0
 
 

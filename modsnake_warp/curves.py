@@ -32,7 +32,9 @@ class Curve:
         steps = self.offset + int(stage_steps)
         self.points.append({"env_steps": steps, "success_rate": result["success_rate"],
                             "mean_final_distance_m": result["mean_final_distance_m"],
-                            "train_wall_s": round(float(wall_s), 2), "phase": self.phase})
+                            "train_wall_s": round(float(wall_s), 2), "phase": self.phase,
+                            **({"success_rate_reach_relative": result["success_rate_reach_relative"]}
+                               if "success_rate_reach_relative" in result else {})})
         self.mark(stage_steps)
 
     def mark(self, stage_steps: int) -> None:

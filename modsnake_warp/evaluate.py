@@ -14,6 +14,9 @@ VALIDATION_SEED = 2_000_003
 #: design choice never looks at the test set. Every benchmark script that evaluates for design takes ``--goals``.
 GOAL_SEEDS = {"validation": VALIDATION_SEED, "held-out": HELD_OUT_SEED}
 DEFAULT_GOALS = "validation"
+#: The arm the success threshold is set for (2 folds x 6 links x 0.1 m): the reach-relative rate scales the threshold
+#: with the arm's length (2 cm per 1.2 m), a figure beside the task's, never in its place (issue 29) [m].
+REACH_RELATIVE_ARM_M = 1.2
 
 
 def add_goals_flag(parser) -> None:
@@ -29,12 +32,20 @@ def goal_seed(goals: str) -> int:
     return GOAL_SEEDS[goals]
 
 
+def reach_relative_threshold(spec, threshold: float) -> float:
+    """The success ``threshold`` [m] scaled by ``spec``'s arm length (dof x link length) over
+    :data:`REACH_RELATIVE_ARM_M`: 2 cm on the 2 x 6 arm, 4 cm on 4 x 6, 1 cm on one fold [m]."""
+    return threshold * spec.dof * spec.link_length / REACH_RELATIVE_ARM_M
+
+
 @torch.inference_mode()
 def run_episodes(env, act) -> dict:
     """One full episode in every world of ``env`` (restarted, so the same goals every call) with ``act(obs_tensordict) -> actions``.
 
     Returns ``success_rate``, ``mean_final_distance_m``, ``median_final_distance_m``, ``episodes``,
-    ``diverged_episodes`` (failures with final distance inf) and the per-episode ``final_distance_m`` list.
+    ``diverged_episodes`` (failures with final distance inf), the per-episode ``final_distance_m`` list and
+    ``success_rate_reach_relative``: the share within the threshold scaled by the arm's length over
+    :data:`REACH_RELATIVE_ARM_M` (``reach_relative_threshold_m``; 4 cm on 4 folds), labelled as such wherever shown.
     """
     obs = env.restart()
     goal_r = env.goal_in_mount().norm(dim=1).double().cpu()
@@ -52,6 +63,7 @@ def run_episodes(env, act) -> dict:
     if bool(final.isnan().any()):
         raise RuntimeError("evaluation env did not end every episode together; construct it fresh")
     thr = env.cfg.success_threshold
+    rel = reach_relative_threshold(env.spec, thr)
     ok = final < thr
     reach = float(env.spec.dof * env.spec.link_length)
     edges = [reach * f for f in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0001)]
@@ -68,6 +80,8 @@ def run_episodes(env, act) -> dict:
         "episodes": int(final.numel()),
         "diverged_episodes": int(final.isinf().sum()),  # worlds whose physics went non-finite (failures)
         "success_threshold_m": thr,
+        "success_rate_reach_relative": float((final < rel).double().mean()),
+        "reach_relative_threshold_m": round(rel, 6),
         "success_by_goal_distance": bins,
         "final_distance_m": [round(float(x), 6) for x in final],
     }

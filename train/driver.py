@@ -367,6 +367,7 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
         "success_rate": final["success_rate"],
         "mean_final_distance_m": final["mean_final_distance_m"],
         "median_final_distance_m": final["median_final_distance_m"],
+        "success_rate_reach_relative": final["success_rate_reach_relative"],  # the threshold per 1.2 m of arm
         "eval_episodes": final["episodes"],
         "env_steps": st.env_steps,
         "iterations": st.iteration,
