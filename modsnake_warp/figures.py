@@ -77,10 +77,14 @@ def _style(m: str):
 
 def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | None = None) -> None:
     """Held-out success vs env steps per method (up to the budget); the reuse method's layer-1 part (theta = 0
-    probe) dotted; the title states the curves' step resolution (largest gap between evaluations)."""
+    probe) dotted; the title states the curves' step resolution (largest gap between evaluations). A ``cfg`` with
+    ``seeds_of`` (method -> its seeds) draws methods of different seed counts together, each labelled with its own."""
     plt, fig, ax = _figure()
+    seeds_of = getattr(cfg, "seeds_of", None) or {m: list(cfg.seeds) for m in cfg.methods}
+    uneven = len({len(v) for v in seeds_of.values()}) > 1
     for m in cfg.methods:
-        pts = [runs[(m, s)]["points"] for s in cfg.seeds]
+        seeds = seeds_of[m]
+        pts = [runs[(m, s)]["points"] for s in seeds]
         if base_of(m) == "ik":  # no learning: one evaluation, drawn across the budget
             color, label, _ = _style(m)
             ax.axhline(100 * float(np.mean([q[-1]["success_rate"] for q in pts])), color=color, ls="--", lw=1.2,
@@ -88,7 +92,9 @@ def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | No
             continue
         xs, mean, lo, hi = _band([([p["env_steps"] for p in q], [p["success_rate"] for p in q]) for q in pts])
         color, label, ls = _style(m)
-        split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in cfg.seeds)
+        if uneven:
+            label = f"{label} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})"
+        split = min(runs[(m, s)].get("layer1_env_steps", 0) for s in seeds)
         if split > 0:
             one = xs <= split
             ax.plot(xs[one], 100 * mean[one], ":", color=color, alpha=0.8, lw=1.2,
@@ -103,7 +109,8 @@ def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | No
     ax.set_xlim(0, cfg.budget)
     res = "" if resolution is None else f", step resolution {resolution / 1e6:.3g}M"
     _finish(plt, fig, ax, path, f"{getattr(cfg, 'folds', 2)} folds: {cfg.eval_episodes} held-out goals, "
-            f"{len(cfg.seeds)} seed{'s' if len(cfg.seeds) != 1 else ''} (band: min-max)\nevaluated every {cfg.eval_every / 1e6:.3g}M steps{res}",
+            f"{'seeds in the legend' if uneven else f'{len(cfg.seeds)} seed' + ('s' if len(cfg.seeds) != 1 else '')} "
+            f"(band: min-max)\nevaluated every {cfg.eval_every / 1e6:.3g}M steps{res}",
             "success rate [%]")
 
 

@@ -470,3 +470,36 @@ def test_a_killed_flat_run_continues_from_its_checkpoint_with_its_curve(tmp_path
     sessions = json.load(open(os.path.join(where, "config.json")))["sessions"]
     assert [s["from_iteration"] for s in sessions] == [0, 4]
     assert not os.path.isfile(os.path.join(where, "curve_partial.json"))  # curve.json holds it all
+
+
+def test_runs_of_different_seed_counts_are_drawn_each_over_its_own_seeds(tmp_path, monkeypatch):
+    """benchmarks/plot_curves.py with two flat PPO seeds beside one A3C seed: flat's line is the mean of its two
+    seeds (worked out here), A3C's its one, and each label says how many seeds it has; runs of other folds, and
+    one method and seed given twice, are refused."""
+    import importlib.util
+
+    from modsnake_warp import figures
+
+    bench = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks", "plot_curves.py")
+    spec = importlib.util.spec_from_file_location("bench_plot_curves", bench)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    seen = {}
+    monkeypatch.setattr(figures, "_finish", lambda plt, fig, ax, path, title, *a, **k: seen.update(
+        lines={ln.get_label(): ln.get_ydata() for ln in ax.get_lines()}, title=title))
+    d = str(tmp_path / "runs")
+    _write_run(d, "flat", 0, [(0, 0.0), (1000, 0.4)])
+    _write_run(d, "flat", 1, [(0, 0.2), (1000, 0.8)])
+    _write_run(d, "a3c", 0, [(0, 0.0), (1000, 0.3)])
+    paths = [os.path.join(run_dir(d, m, s), "curve.json") for m, s in (("flat", 0), ("flat", 1), ("a3c", 0))]
+    assert mod.main([*paths, "--out", str(tmp_path / "s.png")]) == 0
+    flat = next(v for k, v in seen["lines"].items() if k.startswith("flat") and "(2 seeds)" in k)
+    a3c = next(v for k, v in seen["lines"].items() if k.startswith("A3C") and "(1 seed)" in k)
+    np.testing.assert_allclose(flat, [10.0, 60.0])  # mean of 0 / 20 % and 40 / 80 %
+    np.testing.assert_allclose(a3c, [0.0, 30.0])
+    assert "seeds in the legend" in seen["title"]
+    _write_run(str(tmp_path / "other"), "a3c", 1, [(0, 0.0), (1000, 0.4)], folds=4)
+    assert mod.main([paths[0], os.path.join(run_dir(str(tmp_path / "other"), "a3c", 1), "curve.json"),
+                     "--out", str(tmp_path / "t.png")]) == 2
+    assert mod.main([paths[0], paths[0], "--out", str(tmp_path / "t.png")]) == 2  # one run given twice
