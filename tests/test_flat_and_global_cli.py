@@ -1,5 +1,6 @@
 """FlatEnv (the single-policy baseline) and the global / flat stages through the CLI."""
 
+import dataclasses
 import json
 import os
 
@@ -132,3 +133,32 @@ def test_a_run_saved_before_the_taper_evaluates_and_resumes_as_it_trained(global
     assert "--resume" in err and "reuse.taper=0.2" in err and "--set reuse.taper=0.0" in err
     assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY,
                  "--set", "reuse.taper=0.0"]) == 0
+
+
+def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
+    """ReachConfig.replay_missed = 1: after a time-out in which every world missed (straight arm, zero actions),
+    each world's new goal is one of the missed goals, in the mount and the world frame together; without it the
+    goal stream goes on to new goals. Held-out evaluation never replays; a share outside 0..1 is refused."""
+    from modsnake_warp.envs import ReachConfig
+    from modsnake_warp.validate import ConfigError
+
+    task = ReachConfig(episode_s=0.1)  # 2 folds: 0.2 s = 10 control steps
+    envs = {p: FlatEnv(SnakeSpec(), task=dataclasses.replace(task, replay_missed=p), num_envs=5, seed=3)
+            for p in (0.0, 1.0)}
+    zero = torch.zeros(5, 12)
+    for _ in range(envs[0.0].max_episode_length - 1):
+        for env in envs.values():
+            env.step(zero)
+    before = {p: (e.goal_in_mount().clone(), e.goal_world().clone()) for p, e in envs.items()}
+    assert torch.equal(before[0.0][0], before[1.0][0])  # the same goals until the replay starts
+    for env in envs.values():
+        _, _, done, _ = env.step(zero)
+        assert bool(done.all()) and bool((env.last_final_dist >= task.success_threshold).all())
+    mount, world = before[1.0]
+    for w in range(5):
+        same = [j for j in range(5) if torch.equal(envs[1.0].goal_in_mount()[w], mount[j])]
+        assert same and torch.equal(envs[1.0].goal_world()[w], world[same[0]]), w
+        assert not any(torch.equal(envs[0.0].goal_in_mount()[w], mount[j]) for j in range(5)), w
+    assert ReachConfig(replay_missed=0.5).held_out().replay_missed == 0.0
+    with pytest.raises(ConfigError, match="ReachConfig.replay_missed"):
+        ReachConfig(replay_missed=1.5)

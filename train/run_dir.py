@@ -177,7 +177,7 @@ def checkpoint_state(path: str) -> dict | None:
     try:
         ck = torch.load(path, map_location="cpu", weights_only=False)
         state = dict(ck["infos"]["train_state"])
-        state["iteration"], state["env_steps"] = int(state["iteration"]), int(state["env_steps"])
+        state["iteration"] = int(state["iteration"])
         return state
     except Exception:  # a truncated or foreign file: treated as stale by the caller
         return None

@@ -146,7 +146,7 @@ def _resume_point(out: str, curve, meta: dict, say) -> int:
         return 0
     state = checkpoint_state(ckpt)
     if ({k: saved.get(k) for k in meta} != meta or state is None or not state["iteration"]
-            or int(saved.get("stage_steps", -1)) < int(state["env_steps"])):
+            or "env_steps" not in state or int(saved.get("stage_steps", -1)) < int(state["env_steps"])):
         return 0
     curve.restore(saved, state["env_steps"])
     say(f"[compare] {meta['method']} seed {meta['seed']}: resuming the killed run at iteration {state['iteration']} "

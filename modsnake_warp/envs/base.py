@@ -14,6 +14,9 @@ from .config import ReachConfig
 from .episodes import ReachEpisodes, start_episodes
 from .local_reach import AXIS_CODE
 
+#: The replayed-miss generator's seed is the env's plus this (its own stream, apart from the goals' kernel seeds).
+REPLAY_SEED_OFFSET = 7_000_003
+
 
 class SnakeReachBase(ReachEpisodes, VecEnv):
     """Shared part of the n-fold reach envs: the sim, goals at reachable tips, resets, the global observation
@@ -43,6 +46,10 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         self._alloc_episode_buffers()
         self.obs = wp.to_torch(self._obs)
         self.policy_action = wp.to_torch(self._policy_action).view(W, n * action_per_fold)
+        # ReachConfig.replay_missed: the goals (mount and world frame) of the last W missed episodes, a ring buffer
+        self._missed = torch.zeros(W, 2, 3, device=self.device)
+        self._missed_count = 0
+        self._replay_rng = torch.Generator(device="cpu").manual_seed(self.seed + REPLAY_SEED_OFFSET)
 
     def goal_in_mount(self) -> torch.Tensor:
         """Global goals in the mount (fold 0's base) frame [num_envs, 3]."""
@@ -69,7 +76,12 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         )
 
     def _reset(self, mask: torch.Tensor) -> None:
+        replay = self.cfg.replay_missed > 0
+        if replay:
+            self._keep_missed(mask)
         start_episodes(self, mask, self._goal_mount)
+        if replay:
+            self._replay_missed(mask)
         self.policy_action[mask] = 0.0
         wp.to_torch(self._prev_policy_action).view(self.num_envs, -1)[mask] = 0.0
         self._on_reset(mask)
@@ -79,3 +91,29 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
 
     def _on_reset(self, mask: torch.Tensor) -> None:
         """Hook for subclasses: per-world state to clear on reset."""
+
+    def _keep_missed(self, mask: torch.Tensor) -> None:
+        """Before the worlds of ``mask`` start anew: the goals of those whose episode ran to its end and missed."""
+        missed = mask & (self.episode_length_buf >= self.max_episode_length) & (self.dist >= self.cfg.success_threshold)
+        idx = missed.nonzero().flatten()
+        if idx.numel() == 0:
+            return
+        goals = torch.stack([self.goal_in_mount()[idx], self.goal_world()[idx]], 1)  # [m, 2, 3]
+        W = self.num_envs
+        slots = (self._missed_count + torch.arange(idx.numel(), device=self.device)) % W
+        self._missed[slots] = goals[-W:] if idx.numel() > W else goals
+        self._missed_count += idx.numel()
+
+    def _replay_missed(self, mask: torch.Tensor) -> None:
+        """After new goals were drawn for ``mask``: a ``replay_missed`` share of those worlds (drawn from the env's
+        own seeded generator) takes instead a kept missed goal, uniformly, in both frames."""
+        held = min(self._missed_count, self.num_envs)
+        if held == 0:
+            return
+        draw = torch.rand(self.num_envs, generator=self._replay_rng).to(self.device) < self.cfg.replay_missed
+        idx = (mask & draw).nonzero().flatten()
+        if idx.numel() == 0:
+            return
+        pick = torch.randint(held, (idx.numel(),), generator=self._replay_rng).to(self.device)
+        self.goal_in_mount()[idx] = self._missed[pick, 0]
+        self.goal_world()[idx] = self._missed[pick, 1]

@@ -54,6 +54,9 @@ class ReachConfig:
     #                           every joint swinging up to this much, then back) instead of a grounded mount; the
     #                           goal stays put in the world. 0 = grounded (see envs.carried_reach) [rad]
     base_motion_s: float = 1.0  # the carrier's swing fades out linearly by this time of the episode [s]
+    replay_missed: float = 0.0  # training only, n-fold envs: this share of new episodes re-tries the goal of a recent
+    #                             missed episode (a new start pose; the misses of the last num_envs episodes), so
+    #                             the few goals a near-perfect start misses are seen often enough to learn from [-]
 
     def __post_init__(self):
         self.validate()
@@ -77,6 +80,7 @@ class ReachConfig:
         v.positive("ReachConfig.proximity_scale", self.proximity_scale)
         v.non_negative("ReachConfig.base_motion", self.base_motion)
         v.positive("ReachConfig.base_motion_s", self.base_motion_s)
+        v.in_range("ReachConfig.replay_missed", self.replay_missed, 0.0, 1.0)
         if self.base_motion > 0 and self.base_motion_s > self.episode_s:  # back at rest when the episode is judged
             raise v.ConfigError(f"ReachConfig.base_motion_s: got {self.base_motion_s!r}, allowed: <= episode_s "
                                 f"({self.episode_s:g}) while base_motion > 0")
@@ -84,8 +88,9 @@ class ReachConfig:
             v.at_most(f"ReachConfig.{name}", getattr(self, name), high)
 
     def held_out(self) -> "ReachConfig":
-        """The same task without training-only curricula (near goals, a moving base): what held-out evaluation runs."""
-        return dataclasses.replace(self, near_goal_fraction=0.0, base_motion=0.0)
+        """The same task without training-only curricula (near goals, a moving base, replayed misses): what
+        held-out evaluation runs."""
+        return dataclasses.replace(self, near_goal_fraction=0.0, base_motion=0.0, replay_missed=0.0)
 
     def episode_seconds(self, n: int = 1) -> float:
         """An n-fold arm's episode length [s]: episode_s * (1 + (n - 1) * episode_fold_scale)."""
@@ -107,9 +112,11 @@ class ReachConfig:
     @classmethod
     def from_saved(cls, d: dict) -> "ReachConfig":
         """The task a saved run trained on (its config.json's ``reach``): every field must be there, except the
-        moving base's and the per-fold episode time, which runs saved before they existed trained without (0)."""
+        moving base's, the per-fold episode time and the replayed misses, which runs saved before they existed
+        trained without (0)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReachConfig", {"base_motion": 0.0, "base_motion_s": 1.0,
-                                                                     "episode_fold_scale": 0.0}))
+                                                                     "episode_fold_scale": 0.0,
+                                                                     "replay_missed": 0.0}))
 
 
 ANCHORS = tuple(a.name.lower() for a in Anchor)  # ReuseConfig.anchor's names of the kernel's Anchor codes
