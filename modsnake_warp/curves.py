@@ -55,9 +55,14 @@ class Curve:
     def after_iteration(self, policy, info: dict, last: bool = False) -> None:
         """Called by a PPO stage after each iteration with its ``info``; evaluates when due (and at the ``last``)."""
         self.add_reward(info["env_steps"], info.get("task_reward"))
-        if self.due(info["env_steps"]) or (last and self.points[-1]["env_steps"] < self.offset + info["env_steps"]):
+        due = self.due(info["env_steps"]) or (last and self.points[-1]["env_steps"] < self.offset + info["env_steps"])
+        if due:  # kept before the evaluation too: a Ctrl-C inside it saves a checkpoint of this iteration
+            self._write_kept(info)
             assert self.evaluate is not None, "Curve.evaluate: unset (the training stage binds one)"
             self.record(info["env_steps"], self.evaluate(policy), info["wall_s"])
+        self._write_kept(info)
+
+    def _write_kept(self, info: dict) -> None:
         if self._keep is not None:
             from .policy_io import write_json
 
@@ -75,12 +80,13 @@ class Curve:
 
     def restore(self, saved: dict, stage_steps: int) -> None:
         """Continue the curve of a killed run (``saved``: what :meth:`keep_in` wrote) from its checkpoint at
-        ``stage_steps`` steps of this stage: the points and rewards up to there, the next evaluation due where it
-        was; the rest is recorded again as the resumed run gets there."""
+        ``stage_steps`` steps of this stage: the points and rewards up to there; the next evaluation is the first
+        one due after the last point kept (one the killed run did not finish is judged at the next iteration), and
+        the rest are recorded again as the resumed run gets there."""
         upto = self.offset + int(stage_steps)
         if int(saved["stage_steps"]) < int(stage_steps):
             raise ValueError(f"Curve.restore: the saved curve reaches {saved['stage_steps']} steps, the checkpoint "
                              f"{stage_steps}: it cannot be continued")
         self.points = [p for p in saved["points"] if p["env_steps"] <= upto]
         self.rewards = [r for r in saved["rewards"] if r["env_steps"] <= upto]
-        self.mark(stage_steps)
+        self.mark(self.points[-1]["env_steps"] - self.offset if self.points else 0)

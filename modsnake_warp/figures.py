@@ -81,7 +81,7 @@ def plot_success(path: str, runs: dict, cfg, target: float, resolution: int | No
     ``seeds_of`` (method -> its seeds) draws methods of different seed counts together, each labelled with its own."""
     plt, fig, ax = _figure()
     seeds_of = getattr(cfg, "seeds_of", None) or {m: list(cfg.seeds) for m in cfg.methods}
-    uneven = len({len(v) for v in seeds_of.values()}) > 1
+    uneven = len({tuple(v) for v in seeds_of.values()}) > 1  # methods of other seeds: each label says its own
     for m in cfg.methods:
         seeds = seeds_of[m]
         pts = [runs[(m, s)]["points"] for s in seeds]

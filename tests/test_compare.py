@@ -449,8 +449,22 @@ def test_a_killed_flat_run_continues_from_its_checkpoint_with_its_curve(tmp_path
     kept = json.load(open(os.path.join(where, "curve_partial.json")))
     assert not os.path.isfile(os.path.join(where, "curve.json"))
     meta = {k: v for k, v in kept.items() if k not in ("stage_steps", "points", "rewards")}
-    assert cmp_methods._resume_point(where, Curve(1000, 16), {**meta, "budget": 9999}, print) == 0  # another run's
-    assert cmp_methods._resume_point(where, Curve(1000, 16), meta, print) == 4
+    assert meta["device"] == "cpu" and meta["budget"] == 4000
+    from modsnake_warp.train.driver import resolve_preset
+
+    preset = resolve_preset("flat", cmp_methods._ppo_overrides(cfg), 0)
+    its = 4000 // (16 * 24)
+
+    def point(m=meta, p=preset, n=its):
+        return cmp_methods._resume_point(where, Curve(1000, 16), m, p, n, print)
+
+    assert point() == 4
+    assert point(m={**meta, "budget": 9999}) == 0  # another run's curve
+    assert point(m={**meta, "device": "cuda:0"}) == 0  # the same run on another device
+    assert point(n=4) == 0  # a checkpoint at or past the run's end: trained again, never 0 iterations
+    assert point(p={**preset, "num_envs": 8}) == 0  # a checkpoint whose steps are not this preset's iterations
+    other_seed = resolve_preset("flat", cmp_methods._ppo_overrides(cfg), 5)
+    assert point(p=other_seed) == 0  # check_resume refuses it: started afresh, not a traceback
 
     res = run_one(out, cfg, "flat", 0, "cpu")
     per_it = 16 * 24  # quick: 16 worlds x 24 steps
@@ -466,7 +480,7 @@ def test_a_killed_flat_run_continues_from_its_checkpoint_with_its_curve(tmp_path
     assert [p["env_steps"] for p in kept["points"]] == expected[:3]  # 0, iterations 3 and 6
     assert res["points"][:2] == kept["points"][:2]  # kept, not judged again
     assert [r["env_steps"] for r in res["rewards"]] == [i * per_it for i in range(1, its + 1)]
-    assert res["env_steps"] == its * per_it
+    assert res["env_steps"] == its * per_it and res["resumed_from_iteration"] == 4
     sessions = json.load(open(os.path.join(where, "config.json")))["sessions"]
     assert [s["from_iteration"] for s in sessions] == [0, 4]
     assert not os.path.isfile(os.path.join(where, "curve_partial.json"))  # curve.json holds it all

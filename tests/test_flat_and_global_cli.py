@@ -138,7 +138,8 @@ def test_a_run_saved_before_the_taper_evaluates_and_resumes_as_it_trained(global
 def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
     """ReachConfig.replay_missed = 1: after a time-out in which every world missed (straight arm, zero actions),
     each world's new goal is one of the missed goals, in the mount and the world frame together; without it the
-    goal stream goes on to new goals. Held-out evaluation never replays; a share outside 0..1 is refused."""
+    goal stream goes on to new goals. Held-out evaluation never replays; a share outside 0..1, or one on the one-fold
+    stage (which has no such replay), is refused."""
     from modsnake_warp.envs import ReachConfig
     from modsnake_warp.validate import ConfigError
 
@@ -162,3 +163,7 @@ def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
     assert ReachConfig(replay_missed=0.5).held_out().replay_missed == 0.0
     with pytest.raises(ConfigError, match="ReachConfig.replay_missed"):
         ReachConfig(replay_missed=1.5)
+    from modsnake_warp.envs.stages import build_env
+
+    with pytest.raises(ConfigError, match="ReachConfig.replay_missed: got 0.5 for stage 'local'"):  # not silently ignored
+        build_env("local", SnakeSpec(n=1), {"reach": ReachConfig(replay_missed=0.5).to_dict()}, 2, "cpu", 0)

@@ -128,13 +128,14 @@ def _run_reuse_pretrained(out: str, cfg: CompareConfig, seed: int, device: str, 
 PARTIAL = "curve_partial.json"
 
 
-def _resume_point(out: str, curve, meta: dict, say) -> int:
+def _resume_point(out: str, curve, meta: dict, preset: dict, its: int, say) -> int:
     """The iteration to continue a killed run in ``out`` from: its checkpoint's, when the curve it kept
-    (:data:`PARTIAL`) was made by this very run (``meta``: the settings run_one keys finished runs by) and reaches
-    the checkpoint; ``curve`` then holds the points up to there. 0: nothing to continue, start afresh."""
+    (:data:`PARTIAL`) was made by this very run (``meta``: run_one's settings and the device), reaches the checkpoint,
+    and the checkpoint is of this run's preset (its env steps those of its iterations, ``check_resume`` passes) and
+    short of its ``its`` iterations; ``curve`` then holds the points up to there. 0: start afresh."""
     import json
 
-    from ..train.run_dir import checkpoint_state
+    from ..train.run_dir import RunDir, checkpoint_state
 
     path, ckpt = os.path.join(out, PARTIAL), os.path.join(out, "model.pt")
     if not (os.path.isfile(path) and os.path.isfile(ckpt)):
@@ -145,8 +146,15 @@ def _resume_point(out: str, curve, meta: dict, say) -> int:
     except (OSError, ValueError):
         return 0
     state = checkpoint_state(ckpt)
-    if ({k: saved.get(k) for k in meta} != meta or state is None or not state["iteration"]
-            or "env_steps" not in state or int(saved.get("stage_steps", -1)) < int(state["env_steps"])):
+    per_it = preset["num_envs"] * preset["runner"]["num_steps_per_env"]
+    if ({k: saved.get(k) for k in meta} != meta or not saved.get("points") or state is None
+            or not 0 < state["iteration"] < its or state.get("env_steps") != state["iteration"] * per_it
+            or int(saved.get("stage_steps", -1)) < state["env_steps"]):
+        return 0
+    try:
+        RunDir(out).check_resume("flat", preset, None)
+    except ConfigError as e:  # the preset changed since (a --set, a new default): this run cannot go on
+        say(f"[compare] {meta['method']} seed {meta['seed']}: not resuming the killed run ({e}); starting afresh")
         return 0
     curve.restore(saved, state["env_steps"])
     say(f"[compare] {meta['method']} seed {meta['seed']}: resuming the killed run at iteration {state['iteration']} "
@@ -164,17 +172,22 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say, meta: d
     preset = resolve_preset("flat", overrides, seed)
     its = iterations_within(cfg.budget, preset["num_envs"] * preset["runner"]["num_steps_per_env"], "flat PPO")
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
-    done = _resume_point(out, curve, meta, say) if meta is not None else 0
-    done = done if done < its else 0  # killed after its last iteration: train it again rather than 0 iterations
+    kept = {**meta, "device": device} if meta is not None else None
+    done = _resume_point(out, curve, kept, preset, its, say) if kept is not None else 0
     if done == 0:
         curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
-    if meta is not None:
-        curve.keep_in(os.path.join(out, PARTIAL), meta)
+        for stale in ("model.pt", "model_best.pt"):  # an earlier run's, which a later resume must never take
+            if os.path.isfile(os.path.join(out, stale)):
+                os.remove(os.path.join(out, stale))
+    if kept is not None:
+        curve.keep_in(os.path.join(out, PARTIAL), kept)
     say(f"[compare] flat seed {seed}: {its - done} iterations -> {out}")
     m = train_stage("flat", out, device=device, overrides={**overrides, "eval_every": 0}, seed=seed,
                     iterations=its - done, curve=curve, force=not done, resume=bool(done))
     return {"points": curve.points, "rewards": curve.rewards, "final_success_rate": m["success_rate"],
-            "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"]}
+            "env_steps": m["env_steps"], "train_wall_s": m["train_wall_s"],
+            "total_wall_s": m["total_wall_s"],  # every session of the run
+            **({"resumed_from_iteration": done} if done else {})}
 
 
 def _run_a3c(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dict:

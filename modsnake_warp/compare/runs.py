@@ -56,7 +56,8 @@ def run_one(out: str, cfg: CompareConfig, method: str, seed: int, device: str, s
                     num_envs=cfg.num_envs if "num_envs" in _fields_of(base) else None, k=spec.k, dof=spec.dof)
     t0 = time.time()
     res = RUNNERS[base](where, cfg, seed, device, say, **({"meta": settings} if base in RESUMABLE else {}))
-    res.update(**settings, total_wall_s=round(time.time() - t0, 1), device=device,
+    # A resumed run's processes took longer than this one: its runner gives the whole run's time.
+    res.update(**settings, total_wall_s=res.get("total_wall_s", round(time.time() - t0, 1)), device=device,
                **({"layer2": _layer2_settings(cfg)} if base in ("reuse", "reuse_pretrained") else {}),
                **({"layer1": _layer1_settings(cfg)} if base == "reuse" else {}))
     write_json(path, res)

@@ -55,8 +55,9 @@ class ReachConfig:
     #                           goal stays put in the world. 0 = grounded (see envs.carried_reach) [rad]
     base_motion_s: float = 1.0  # the carrier's swing fades out linearly by this time of the episode [s]
     replay_missed: float = 0.0  # training only, n-fold envs: this share of new episodes re-tries the goal of a recent
-    #                             missed episode (a new start pose; the misses of the last num_envs episodes), so
-    #                             the few goals a near-perfect start misses are seen often enough to learn from [-]
+    #                             missed episode (a new start pose; a ring buffer of the last num_envs misses, per
+    #                             worker process), so the few goals a near-perfect start misses are seen often
+    #                             enough to learn from. Measured on 2 folds: no gain (docs/lab/layer2.md §26) [-]
 
     def __post_init__(self):
         self.validate()

@@ -115,6 +115,9 @@ def build_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: 
     if reach.base_motion > 0 and not entry.fold_only:
         raise ConfigError(f"ReachConfig.base_motion: got {reach.base_motion} for stage {stage!r}, allowed: 0 (a moving "
                           "base trains the local fold; the n-fold stages have their folds under each other already)")
+    if reach.replay_missed > 0 and entry.fold_only:
+        raise ConfigError(f"ReachConfig.replay_missed: got {reach.replay_missed} for stage {stage!r}, allowed: 0 (it "
+                          "replays the n-fold envs' missed goals; the one-fold stage has near_goal_fraction)")
     if held_out:
         reach = reach.held_out()
     return entry.build(entry.env, spec, reach, config, num_envs, device, seed, local)
