@@ -174,8 +174,7 @@ def _run_flat(out: str, cfg: CompareConfig, seed: int, device: str, say, meta: d
     curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
     kept = {**meta, "device": device} if meta is not None else None
     done = _resume_point(out, curve, kept, preset, its, say) if kept is not None else 0
-    if done == 0:
-        curve = Curve(cfg.eval_every, cfg.eval_episodes, phase="flat PPO")
+    if done == 0:  # _resume_point left the curve untouched
         for stale in ("model.pt", "model_best.pt"):  # an earlier run's, which a later resume must never take
             if os.path.isfile(os.path.join(out, stale)):
                 os.remove(os.path.join(out, stale))

@@ -99,9 +99,8 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         if idx.numel() == 0:
             return
         goals = torch.stack([self.goal_in_mount()[idx], self.goal_world()[idx]], 1)  # [m, 2, 3]
-        W = self.num_envs
-        slots = (self._missed_count + torch.arange(idx.numel(), device=self.device)) % W
-        self._missed[slots] = goals[-W:] if idx.numel() > W else goals
+        slots = (self._missed_count + torch.arange(idx.numel(), device=self.device)) % self.num_envs  # at most W misses
+        self._missed[slots] = goals
         self._missed_count += idx.numel()
 
     def _replay_missed(self, mask: torch.Tensor) -> None:
