@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from reference import chain_frames, dls_step_reference, mounted
 
 from modsnake_warp import SnakeSpec
-from modsnake_warp.envs import ReuseConfig, ReuseEnv
+from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
 from modsnake_warp.policy_io import load_policy_dir
 from modsnake_warp.validate import ConfigError
 
@@ -349,3 +349,29 @@ def test_theta_folds_steers_only_the_last_folds(tiny_local_dir):
     assert torch.equal(last.theta[:, :2 * P], torch.zeros(4, 2 * P))
     with pytest.raises(ConfigError, match=r"ReuseConfig.theta_folds: got 4 on 3 folds, allowed: 0..3"):
         ReuseEnv(spec, local, reuse=ReuseConfig(theta_folds=4), num_envs=2)
+
+
+def test_theta_steps_lets_theta_act_only_at_the_start_of_each_episode(tiny_local_dir):
+    """theta_steps = 3: a theta held through the episode drives the snake exactly as the same theta for the first
+    3 control steps of each episode and zero after, stepped by an env without the setting (decimation 1); with
+    decimation 2 a global step straddling step 3 lets theta act in its first control step only."""
+    local = load_policy_dir(tiny_local_dir)
+    spec = SnakeSpec(n=2)
+    task = ReachConfig(episode_s=0.16)  # 0.16 s per fold: 16 control steps at 50 Hz, the episodes restart below
+    plain = ReuseEnv(spec, local, task=task, num_envs=3, seed=5)
+    for dec in (1, 2):
+        early = ReuseEnv(spec, local, task=task, reuse=ReuseConfig(theta_steps=3, decimation=dec), num_envs=3, seed=5)
+        plain.restart()
+        gen = torch.Generator().manual_seed(1)
+        steps = early.max_episode_length
+        for t in range(steps + 3):
+            a = torch.rand(3, early.num_actions, generator=gen) * 2 - 1
+            obs_e, rew_e, _, _ = early.step(a)
+            for sub in range(dec):
+                c = (t % steps) * dec + sub  # the control step of the episode
+                obs_p, rew_p, _, _ = plain.step(a if c < 3 else torch.zeros_like(a))
+            assert torch.equal(obs_e["policy"], obs_p["policy"]), (dec, t)
+            if dec == 1:
+                assert torch.equal(rew_e, rew_p), t
+    with pytest.raises(ConfigError, match=r"ReuseConfig.theta_steps"):
+        ReuseConfig(theta_steps=-1)

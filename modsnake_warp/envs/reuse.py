@@ -55,6 +55,7 @@ class ReuseEnv(SnakeReachBase):
         W, n, k = num_envs, spec.n, spec.k
         wd = self.sim.device
         self._raw_theta = wp.zeros_like(self._policy_action)
+        self._raw_theta_now = wp.zeros_like(self._policy_action)  # what acts this control step (theta_steps)
         self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
         # The "ik" / "ik_local" anchors' plan [W, n]: fold tips in the mount frame (ik) or each in its fold's planned
         # base frame (ik_local); the plan's angles [W*D] and tip [W].
@@ -72,6 +73,7 @@ class ReuseEnv(SnakeReachBase):
         self._local_reward = wp.zeros((W, n), dtype=float, device=wd)
         self._local_terms = wp.zeros((W, n, len(REWARD_TERMS)), dtype=float, device=wd)
         self.raw_theta = wp.to_torch(self._raw_theta).view(W, -1)
+        self.raw_theta_now = wp.to_torch(self._raw_theta_now).view(W, -1)
         self.local_obs = wp.to_torch(self._local_obs)
         self.local_action = wp.to_torch(self._local_action).view(W * n, k)
         self.subgoal = wp.to_torch(self._subgoal).view(W, n, 3)
@@ -99,7 +101,7 @@ class ReuseEnv(SnakeReachBase):
                     self._plan(None if bool(due.all()) else due)
             # Decoded every control step: the offsets hold for the global step, the anchors (the goal seen from
             # each fold's moving base) follow the snake instead of lagging a global step behind.
-            self._decode_theta(self._raw_theta)
+            self._decode_theta(self._theta_in_force(sub))
             self._observe_local()
             with torch.inference_mode():
                 self.local_action.copy_(self.local_policy(self.local_obs))
@@ -130,6 +132,18 @@ class ReuseEnv(SnakeReachBase):
         log.update({f"/reward/local_{t}": r.w_local * local_terms[i] / r.decimation for i, t in enumerate(REWARD_TERMS)})
         log["/subgoal_distance"] = self.sub_dist.mean()
         return self._finish_step(total / r.decimation, log)
+
+    def _theta_in_force(self, sub: int) -> wp.array:
+        """The raw theta that acts at control step ``sub`` of this global step: the policy's, zeroed in the worlds
+        past ``reuse.theta_steps`` control steps of their episode (every world's, when it is 0)."""
+        r = self.reuse
+        if not r.theta_steps:
+            return self._raw_theta
+        past = self.episode_length_buf * r.decimation + sub >= r.theta_steps
+        wp.copy(self._raw_theta_now, self._raw_theta)
+        if bool(past.any()):
+            self.raw_theta_now[past] = 0.0
+        return self._raw_theta_now
 
     def _plan(self, mask: torch.Tensor | None = None) -> None:
         """The "ik" / "ik_local" anchors' plan of the worlds in ``mask`` [W] bool (all if None): the whole chain's
