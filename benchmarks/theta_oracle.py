@@ -7,7 +7,7 @@ Runs theta = 0 (the whole-chain plan and the frozen fold alone) on ``--episodes`
 goal from the very same start pose in ``--candidates`` worlds, each under one fixed sub-goal theta (raw, in
 [-1, 1] per axis, ``ReuseConfig.subgoal_scale`` metres at 1), of four kinds: on every fold for the whole episode,
 on the lower folds only (they move the last fold's base; its sub-goal stays the goal), on the last fold only, and
-on every fold for the first half of the episode only (a detour, then the plan). Candidate 0 is theta = 0 itself:
+on every fold inside a window of the episode only (a detour, then the plan; default its first half). Candidate 0 is theta = 0 itself:
 its replay must end where the first run did (the script checks it, so a replay that is not the same episode
 cannot pass unnoticed). Layer 2 can learn only what some theta can do: if a kind rescues a large share of the
 misses, layer 2's trouble is finding it (exploration); if none does, theta as built cannot close the gap.
@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import torch
 
-KINDS = ("every_fold", "lower_folds", "last_fold", "detour_first_half")
+KINDS = ("every_fold", "lower_folds", "last_fold", "detour")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,9 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the candidate thetas")
     p.add_argument("--fixed-detours", type=int, default=0,
                    help="also replay every goal (not just the misses) under each of this many goal-independent "
-                        "detours (every fold, first --detour-fraction of the episode): what a detour costs the goals "
+                        "detours (every fold, inside the detour window): what a detour costs the goals "
                         "theta = 0 reaches")
-    p.add_argument("--detour-fraction", type=float, default=0.5, help="share of the episode a detour lasts")
+    p.add_argument("--detour-start", type=float, default=0.0, help="share of the episode before a detour starts")
+    p.add_argument("--detour-end", type=float, default=0.5, help="share of the episode at which a detour ends")
     p.add_argument("--detour-scale", type=float, default=1.0, help="factor on the detours' raw theta (at most 1)")
     p.add_argument("--out", default=None, help="write the JSON here too")
     add_goals_flag(p)
@@ -87,7 +88,7 @@ def _episode(env, theta_at) -> "torch.Tensor":
 
 
 def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, seed: int = 0, fixed_detours: int = 0,
-           detour_fraction: float = 0.5, detour_scale: float = 1.0) -> dict:
+           detour_window: tuple[float, float] = (0.0, 0.5), detour_scale: float = 1.0) -> dict:
     """The search of the module docstring over the fold policy ``local`` (a loaded policy directory)."""
     import torch
 
@@ -108,11 +109,11 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     m, K = int(missed.numel()), candidates
     out = {"folds": n, "episodes": episodes, "goal_seed": goal_seed, "success_threshold_m": thr,
            "episode_s": task.episode_seconds(n), "subgoal_scale_m": reuse.subgoal_scale, "candidates": K,
-           "theta_zero_success_rate": base["success_rate"], "missed": m}
+           "theta_zero_success_rate": base["success_rate"], "missed": m, "detour_window": list(detour_window)}
     g = torch.Generator().manual_seed(seed)
     if fixed_detours:
         out["fixed_detours"] = _fixed_detours(local, spec, task, reuse, start, final0, fixed_detours, goal_seed,
-                                              detour_fraction, detour_scale, g)
+                                              detour_window, detour_scale, g)
     if m == 0:
         return out
     # candidate thetas [K, n, P]: 0 is theta = 0, the others uniform in [-1, 1] per axis, split over the kinds
@@ -124,15 +125,15 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
             raw[c, -1] = 0
         elif kind[c] == "last_fold":
             raw[c, :-1] = 0
-    detour = torch.tensor([k == "detour_first_half" for k in kind])
+    detour = torch.tensor([k == "detour" for k in kind])
     env = ReuseEnv(spec, local, task=task, reuse=reuse, num_envs=m * K, seed=goal_seed)
     rows = missed.repeat_interleave(K).to(env.device)  # world i*K + c: miss i under candidate c
     _load_start(env, start, rows)
     theta = raw.repeat(m, 1, 1).view(m * K, n * P).to(env.device)
-    half = env.max_episode_length // 2
+    lo, hi = (round(env.max_episode_length * f) for f in detour_window)
     off = theta.clone()
-    off[detour.repeat(m).to(env.device)] = 0
-    final = _episode(env, lambda t: theta if t < half else off).view(m, K)
+    off[detour.repeat(m).to(env.device)] = 0  # the detours outside their window; the other kinds hold throughout
+    final = _episode(env, lambda t: theta if lo <= t < hi else off).view(m, K)
     replay0 = final[:, 0]
     if not torch.allclose(replay0, final0[missed], atol=1e-4):
         worst = float((replay0 - final0[missed]).abs().max())
@@ -155,9 +156,9 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     return out
 
 
-def _fixed_detours(local, spec, task, reuse, start, final0, D, goal_seed, fraction, scale, g) -> dict:
+def _fixed_detours(local, spec, task, reuse, start, final0, D, goal_seed, window, scale, g) -> dict:
     """Every goal of ``start`` replayed under each of D goal-independent detours (raw theta uniform in
-    [-scale, scale] on every fold for the first ``fraction`` of the episode, then 0): success per detour."""
+    [-scale, scale] on every fold inside the ``window`` of the episode (fractions), 0 outside): success per detour."""
     import torch
 
     from modsnake_warp.envs import ReuseEnv
@@ -169,11 +170,11 @@ def _fixed_detours(local, spec, task, reuse, start, final0, D, goal_seed, fracti
     raw = (torch.rand(D, n * P, generator=g) * 2 - 1) * scale
     theta = raw.repeat_interleave(W, 0).to(env.device)
     zero = torch.zeros_like(theta)
-    until = round(env.max_episode_length * fraction)
-    final = _episode(env, lambda t: theta if t < until else zero).view(D, W)
+    lo, hi = (round(env.max_episode_length * f) for f in window)
+    final = _episode(env, lambda t: theta if lo <= t < hi else zero).view(D, W)
     thr = task.success_threshold
     ok, ok0 = final < thr, (final0 < thr).unsqueeze(0)
-    return {"detours": D, "fraction": fraction, "scale": scale, "steps": until,
+    return {"detours": D, "window": list(window), "scale": scale, "steps": [lo, hi],
             "success_rate_per_detour": [round(float(x), 4) for x in ok.double().mean(1)],
             "mean_success_rate": round(float(ok.double().mean()), 4),
             "theta_zero_hits_lost_per_detour": [int(x) for x in (ok0 & ~ok).sum(1)],
@@ -189,7 +190,7 @@ def main():
     setup_runtime("cpu")
     res = oracle(load_policy_dir(args.local), args.folds, episodes=args.episodes, candidates=args.candidates,
                  goal_seed=goal_seed(args.goals), seed=args.seed, fixed_detours=args.fixed_detours,
-                 detour_fraction=args.detour_fraction, detour_scale=args.detour_scale)
+                 detour_window=(args.detour_start, args.detour_end), detour_scale=args.detour_scale)
     res.update({"local": args.local, "goals": args.goals})
     text = json.dumps(res, indent=2)
     print(text)
