@@ -146,7 +146,9 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     out["rescued_by_any"] = int(ok[:, 1:].any(1).sum())
     by_kind = {}
     for k in KINDS:
-        cols = torch.tensor([c for c in range(K) if kind[c] == k])
+        cols = torch.tensor([c for c in range(K) if kind[c] == k], dtype=torch.long)
+        if cols.numel() == 0:
+            continue
         sel = ok[:, cols]
         by_kind[k] = {"candidates": int(cols.numel()), "misses_rescued": int(sel.any(1).sum()),
                       "share_of_candidates_that_succeed": round(float(sel.double().mean()), 4)}
