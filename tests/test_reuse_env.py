@@ -351,16 +351,16 @@ def test_theta_folds_steers_only_the_last_folds(tiny_local_dir):
         ReuseEnv(spec, local, reuse=ReuseConfig(theta_folds=4), num_envs=2)
 
 
-def test_theta_steps_lets_theta_act_only_at_the_start_of_each_episode(tiny_local_dir):
-    """theta_steps = 3: a theta held through the episode drives the snake exactly as the same theta for the first
-    3 control steps of each episode and zero after, stepped by an env without the setting (decimation 1); with
-    decimation 2 a global step straddling step 3 lets theta act in its first control step only."""
+def test_theta_until_lets_theta_act_only_at_the_start_of_each_episode(tiny_local_dir):
+    """theta_until = 3/16 of a 16-step episode: a theta held through the episode drives the snake exactly as the same
+    theta for the first 3 control steps of each episode and zero after, stepped by an env without the setting
+    (decimation 1); with decimation 2 a global step straddling step 3 lets theta act in its first control step only."""
     local = load_policy_dir(tiny_local_dir)
     spec = SnakeSpec(n=2)
     task = ReachConfig(episode_s=0.16)  # 0.16 s per fold: 16 control steps at 50 Hz, the episodes restart below
     plain = ReuseEnv(spec, local, task=task, num_envs=3, seed=5)
     for dec in (1, 2):
-        early = ReuseEnv(spec, local, task=task, reuse=ReuseConfig(theta_steps=3, decimation=dec), num_envs=3, seed=5)
+        early = ReuseEnv(spec, local, task=task, reuse=ReuseConfig(theta_until=3 / 16, decimation=dec), num_envs=3, seed=5)
         plain.restart()
         gen = torch.Generator().manual_seed(1)
         steps = early.max_episode_length
@@ -373,5 +373,6 @@ def test_theta_steps_lets_theta_act_only_at_the_start_of_each_episode(tiny_local
             assert torch.equal(obs_e["policy"], obs_p["policy"]), (dec, t)
             if dec == 1:
                 assert torch.equal(rew_e, rew_p), t
-    with pytest.raises(ConfigError, match=r"ReuseConfig.theta_steps"):
-        ReuseConfig(theta_steps=-1)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ConfigError, match=r"ReuseConfig.theta_until"):
+            ReuseConfig(theta_until=bad)

@@ -158,9 +158,9 @@ class ReuseConfig:
     #                      worlds, 100 iterations of 3x6): 70 % at 1 against 45 % at 5, 98 % / 93 % on 2x6 [-]
     theta_folds: int = 0  # theta drives only the last this many folds, the ones below it hold theta = 0 (their
     #                       anchor's sub-goal); 0 = every fold. The policy's action is theta_folds * P wide [-]
-    theta_steps: int = 0  # theta acts during the first this many control steps of an episode only, the anchors
-    #                       alone after it (a detour, then the plan: benchmarks/theta_oracle.py); 0 = the whole
-    #                       episode [-]
+    theta_until: float = 1.0  # theta acts during this share of an episode's control steps only, the anchors alone
+    #                           after it (a detour, then the plan: benchmarks/theta_oracle.py); 1 = the whole
+    #                           episode [-]
     w_local: float = 0.1  # weight of the folds' summed local reach terms (the paper's eq. 8) [-]
     taper: float = 0.2  # each fold's local action is scaled by min(1, d / taper), d its tip to its sub-goal; 0 =
     #                     off. The frozen fold policy twitches near its goal, and stacked folds drive each other
@@ -178,7 +178,8 @@ class ReuseConfig:
         v.int_in_range("ReuseConfig.plan_every", self.plan_every, 0, 3000)
         v.int_in_range("ReuseConfig.plan_iterations", self.plan_iterations, 1, 1000)
         v.int_in_range("ReuseConfig.theta_folds", self.theta_folds, 0, 1000)
-        v.int_in_range("ReuseConfig.theta_steps", self.theta_steps, 0, 1_000_000)
+        v.positive("ReuseConfig.theta_until", self.theta_until)
+        v.at_most("ReuseConfig.theta_until", self.theta_until, 1.0)
         v.non_negative("ReuseConfig.w_local", self.w_local)
         v.non_negative("ReuseConfig.taper", self.taper)
         v.non_negative("ReuseConfig.plan_chord", self.plan_chord)
@@ -232,4 +233,4 @@ class ReuseConfig:
         return cls.from_dict(v.saved_fields(cls, d, "ReuseConfig", {"taper": 0.0, "plan_every": 1,
                                                                      "plan_iterations": 5, "plan_chord": 0.0,
                                                                      "plan_chord_gain": 1.0, "theta_folds": 0,
-                                                                     "theta_steps": 0}))
+                                                                     "theta_until": 1.0}))

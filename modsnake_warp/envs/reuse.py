@@ -51,11 +51,12 @@ class ReuseEnv(SnakeReachBase):
         self.num_actions = self._steered * self._per_fold
         self.theta = self.policy_action  # [num_envs, n * P] the decoded (clipped) theta: the same tensor
         self.max_episode_length = steps // self.reuse.decimation
+        self._theta_steps = round(self.reuse.theta_until * steps)  # control steps of an episode theta acts in
         self.control_steps_per_step = self.reuse.decimation
         W, n, k = num_envs, spec.n, spec.k
         wd = self.sim.device
         self._raw_theta = wp.zeros_like(self._policy_action)
-        self._raw_theta_now = wp.zeros_like(self._policy_action)  # what acts this control step (theta_steps)
+        self._raw_theta_now = wp.zeros_like(self._policy_action)  # what acts this control step (theta_until)
         self._subgoal = wp.zeros((W, n), dtype=wp.vec3, device=wd)
         # The "ik" / "ik_local" anchors' plan [W, n]: fold tips in the mount frame (ik) or each in its fold's planned
         # base frame (ik_local); the plan's angles [W*D] and tip [W].
@@ -135,11 +136,11 @@ class ReuseEnv(SnakeReachBase):
 
     def _theta_in_force(self, sub: int) -> wp.array:
         """The raw theta that acts at control step ``sub`` of this global step: the policy's, zeroed in the worlds
-        past ``reuse.theta_steps`` control steps of their episode (every world's, when it is 0)."""
+        past their episode's first ``reuse.theta_until`` share of control steps (none, when it is 1)."""
         r = self.reuse
-        if not r.theta_steps:
+        if self._theta_steps >= self.max_episode_length * r.decimation:
             return self._raw_theta
-        past = self.episode_length_buf * r.decimation + sub >= r.theta_steps
+        past = self.episode_length_buf * r.decimation + sub >= self._theta_steps
         wp.copy(self._raw_theta_now, self._raw_theta)
         if bool(past.any()):
             self.raw_theta_now[past] = 0.0
