@@ -3,7 +3,9 @@
     python benchmarks/plot_layer2_detour.py      (reads docs/reuse_ik/layer2_detour.json)
 """
 import json
+
 import matplotlib
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
