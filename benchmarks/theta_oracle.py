@@ -77,14 +77,42 @@ def _episode(env, theta_at) -> "torch.Tensor":
     """One episode from the current start, theta_at(t) [W, n * 3] at global step t; final distances [W]."""
     import torch
 
-    bad = torch.zeros(env.num_envs, dtype=torch.bool)
-    for t in range(env.max_episode_length - 1):
+    # as evaluate.run_episodes: each world's first episode end (a diverged world ends early, restarted, at inf)
+    final = torch.full((env.num_envs,), float("nan"), dtype=torch.float64)
+    for t in range(env.max_episode_length):
         _, _, dones, _ = env.step(theta_at(t))
-        bad |= dones.cpu()  # diverged and restarted before the end: a failure
-    _, _, dones, _ = env.step(theta_at(env.max_episode_length - 1))
-    if not bool(dones.all()):
-        raise RuntimeError("the replay env did not end every episode together")
-    return env.last_final_dist.double().cpu().clone().masked_fill(bad, float("inf"))
+        dones = dones.cpu()
+        first = dones & final.isnan()
+        if bool(first.any()):
+            ended = torch.full_like(final, float("nan"))
+            ended[dones] = env.last_final_dist.double().cpu()
+            final[first] = ended[first]
+    if bool(final.isnan().any()):
+        raise RuntimeError("the replay env did not end every episode within one episode's steps")
+    return final
+
+
+def check_flags(*, episodes: int, candidates: int, fixed_detours: int, detour_window: tuple[float, float],
+                detour_scale: float) -> None:
+    """One-line errors for the script's flags, naming the flag and its allowed range."""
+    from modsnake_warp.validate import ConfigError
+
+    if episodes < 1:
+        raise ConfigError(f"--episodes: got {episodes}, allowed: >= 1")
+    if candidates < 2:
+        raise ConfigError(f"--candidates: got {candidates}, allowed: >= 2 (candidate 0 is theta = 0)")
+    if fixed_detours < 0:
+        raise ConfigError(f"--fixed-detours: got {fixed_detours}, allowed: >= 0")
+    lo, hi = detour_window
+    if not 0.0 <= lo < hi <= 1.0:
+        raise ConfigError(f"--detour-start / --detour-end: got {lo} / {hi}, allowed: 0 <= start < end <= 1")
+    if not 0.0 < detour_scale <= 1.0:
+        raise ConfigError(f"--detour-scale: got {detour_scale}, allowed: 0 < scale <= 1")
+
+
+def _finite(x: float) -> float | None:
+    """A distance for JSON: None where a world diverged (inf), which JSON cannot hold."""
+    return round(x, 4) if x == x and abs(x) != float("inf") else None
 
 
 def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, seed: int = 0, fixed_detours: int = 0,
@@ -92,6 +120,8 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     """The search of the module docstring over the fold policy ``local`` (a loaded policy directory)."""
     import torch
 
+    check_flags(episodes=episodes, candidates=candidates, fixed_detours=fixed_detours, detour_window=detour_window,
+                detour_scale=detour_scale)
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
     from modsnake_warp.evaluate import run_episodes
 
@@ -110,10 +140,10 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     out = {"folds": n, "episodes": episodes, "goal_seed": goal_seed, "success_threshold_m": thr,
            "episode_s": task.episode_seconds(n), "subgoal_scale_m": reuse.subgoal_scale, "candidates": K,
            "theta_zero_success_rate": base["success_rate"], "missed": m, "detour_window": list(detour_window)}
-    g = torch.Generator().manual_seed(seed)
-    if fixed_detours:
+    if fixed_detours:  # a generator of its own: the candidates below do not depend on this flag
         out["fixed_detours"] = _fixed_detours(local, spec, task, reuse, start, final0, fixed_detours, goal_seed,
-                                              detour_window, detour_scale, g)
+                                              detour_window, detour_scale, torch.Generator().manual_seed(seed + 1))
+    g = torch.Generator().manual_seed(seed)
     if m == 0:
         return out
     # candidate thetas [K, n, P]: 0 is theta = 0, the others uniform in [-1, 1] per axis, split over the kinds
@@ -140,9 +170,10 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
         raise RuntimeError(f"theta = 0 replayed from the saved start ends {worst:.4f} m from the first run: the replay "
                            "is not the same episode")
     ok = final < thr  # [m, K]
-    out["replay_of_theta_zero_max_diff_m"] = float((replay0 - final0[missed]).abs().max())
-    out["theta_zero_final_distance_of_misses_m"] = [round(float(x), 4) for x in final0[missed]]
-    out["best_final_distance_of_misses_m"] = [round(float(x), 4) for x in final.min(1).values]
+    fin = final0[missed].isfinite()
+    out["replay_of_theta_zero_max_diff_m"] = float((replay0[fin] - final0[missed][fin]).abs().max()) if fin.any() else 0.0
+    out["theta_zero_final_distance_of_misses_m"] = [_finite(float(x)) for x in final0[missed]]
+    out["best_final_distance_of_misses_m"] = [_finite(float(x)) for x in final.min(1).values]
     out["rescued_by_any"] = int(ok[:, 1:].any(1).sum())
     by_kind = {}
     for k in KINDS:
@@ -166,14 +197,20 @@ def _fixed_detours(local, spec, task, reuse, start, final0, D, goal_seed, window
     from modsnake_warp.envs import ReuseEnv
 
     W, n, P = final0.numel(), spec.n, reuse.theta_per_fold(spec.k)
-    env = ReuseEnv(spec, local, task=task, reuse=reuse, num_envs=W * D, seed=goal_seed)
-    rows = torch.arange(W).repeat(D).to(env.device)  # world d*W + w: goal w under detour d
+    env = ReuseEnv(spec, local, task=task, reuse=reuse, num_envs=W * (D + 1), seed=goal_seed)
+    rows = torch.arange(W).repeat(D + 1).to(env.device)  # world d*W + w: goal w under detour d (0: theta = 0)
     _load_start(env, start, rows)
-    raw = (torch.rand(D, n * P, generator=g) * 2 - 1) * scale
+    raw = (torch.rand(D + 1, n * P, generator=g) * 2 - 1) * scale
+    raw[0] = 0  # detour 0 is theta = 0: its replay must end where the first run did
     theta = raw.repeat_interleave(W, 0).to(env.device)
     zero = torch.zeros_like(theta)
     lo, hi = (round(env.max_episode_length * f) for f in window)
-    final = _episode(env, lambda t: theta if lo <= t < hi else zero).view(D, W)
+    final = _episode(env, lambda t: theta if lo <= t < hi else zero).view(D + 1, W)
+    finite = final0.isfinite()
+    if not torch.allclose(final[0][finite], final0[finite], atol=1e-4):
+        raise RuntimeError("theta = 0 replayed on every goal ends away from the first run: the replay is not the same "
+                           "episode")
+    final = final[1:]
     thr = task.success_threshold
     ok, ok0 = final < thr, (final0 < thr).unsqueeze(0)
     return {"detours": D, "window": list(window), "scale": scale, "steps": [lo, hi],

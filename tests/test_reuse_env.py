@@ -353,26 +353,35 @@ def test_theta_folds_steers_only_the_last_folds(tiny_local_dir):
 
 def test_theta_until_lets_theta_act_only_at_the_start_of_each_episode(tiny_local_dir):
     """theta_until = 3/16 of a 16-step episode: a theta held through the episode drives the snake exactly as the same
-    theta for the first 3 control steps of each episode and zero after, stepped by an env without the setting
-    (decimation 1); with decimation 2 a global step straddling step 3 lets theta act in its first control step only."""
+    theta for the first 3 control steps of each world's own episode and zero after, stepped by an env without the
+    setting; world 0 restarts out of step with the others; with decimation 2 a global step straddling step 3 lets
+    theta act in its first control step only."""
     local = load_policy_dir(tiny_local_dir)
     spec = SnakeSpec(n=2)
     task = ReachConfig(episode_s=0.16)  # 0.16 s per fold: 16 control steps at 50 Hz, the episodes restart below
     plain = ReuseEnv(spec, local, task=task, num_envs=3, seed=5)
+    first = torch.tensor([True, False, False])
     for dec in (1, 2):
         early = ReuseEnv(spec, local, task=task, reuse=ReuseConfig(theta_until=3 / 16, decimation=dec), num_envs=3, seed=5)
         plain.restart()
         gen = torch.Generator().manual_seed(1)
-        steps = early.max_episode_length
-        for t in range(steps + 3):
+        count = torch.zeros(3, dtype=torch.long)  # control steps of each world's own episode so far
+        for t in range(early.max_episode_length + 3):
+            if t == 2:  # world 0 starts a new episode in both envs, out of step with worlds 1 and 2
+                early._reset(first)
+                plain._reset(first)
+                count[first] = 0
             a = torch.rand(3, early.num_actions, generator=gen) * 2 - 1
             obs_e, rew_e, _, _ = early.step(a)
-            for sub in range(dec):
-                c = (t % steps) * dec + sub  # the control step of the episode
-                obs_p, rew_p, _, _ = plain.step(a if c < 3 else torch.zeros_like(a))
+            for _ in range(dec):
+                obs_p, rew_p, _, _ = plain.step(torch.where((count < 3).unsqueeze(1), a, torch.zeros_like(a)))
+                count += 1
+            count[count >= 16] = 0  # the time-out restarts the episode
             assert torch.equal(obs_e["policy"], obs_p["policy"]), (dec, t)
             if dec == 1:
                 assert torch.equal(rew_e, rew_p), t
     for bad in (0.0, 1.5):
         with pytest.raises(ConfigError, match=r"ReuseConfig.theta_until"):
             ReuseConfig(theta_until=bad)
+    with pytest.raises(ConfigError, match=r"ReuseConfig.theta_until: got 0.01, less than one of the episode's 16"):
+        ReuseEnv(spec, local, task=task, reuse=ReuseConfig(theta_until=0.01), num_envs=2)

@@ -45,13 +45,18 @@ class ReuseEnv(SnakeReachBase):
                 f"ReuseConfig.decimation: {self.reuse.decimation} does not divide the episode's {steps} control "
                 f"steps, allowed: a divisor of {steps}"
             )
+        self._theta_steps = round(self.reuse.theta_until * steps)  # control steps of an episode theta acts in
+        if self._theta_steps < 1:
+            raise ConfigError(
+                f"ReuseConfig.theta_until: got {self.reuse.theta_until!r}, less than one of the episode's {steps} "
+                f"control steps, allowed: at least {1 / steps:.4g}"
+            )
         super().__init__(spec, task, num_envs, device, seed, self.reuse.theta_per_fold(spec.k))
         # theta of the steered (last) folds only; the rows of the others stay 0 in raw_theta
         self._steered = self.reuse.steered_folds(spec.n)
         self.num_actions = self._steered * self._per_fold
         self.theta = self.policy_action  # [num_envs, n * P] the decoded (clipped) theta: the same tensor
         self.max_episode_length = steps // self.reuse.decimation
-        self._theta_steps = round(self.reuse.theta_until * steps)  # control steps of an episode theta acts in
         self.control_steps_per_step = self.reuse.decimation
         W, n, k = num_envs, spec.n, spec.k
         wd = self.sim.device
@@ -140,10 +145,9 @@ class ReuseEnv(SnakeReachBase):
         r = self.reuse
         if self._theta_steps >= self.max_episode_length * r.decimation:
             return self._raw_theta
-        past = self.episode_length_buf * r.decimation + sub >= self._theta_steps
-        wp.copy(self._raw_theta_now, self._raw_theta)
-        if bool(past.any()):
-            self.raw_theta_now[past] = 0.0
+        past = self.episode_length_buf * r.decimation + sub >= self._theta_steps  # [W], per world's own episode
+        # a product, not a masked write behind past.any(): no host sync per control step on a GPU
+        torch.mul(self.raw_theta, (~past).unsqueeze(1).to(self.raw_theta.dtype), out=self.raw_theta_now)
         return self._raw_theta_now
 
     def _plan(self, mask: torch.Tensor | None = None) -> None:
