@@ -74,22 +74,12 @@ def _load_start(env, state: dict, rows) -> None:
 
 
 def _episode(env, theta_at) -> "torch.Tensor":
-    """One episode from the current start, theta_at(t) [W, n * 3] at global step t; final distances [W]."""
-    import torch
+    """One episode from the current start, theta_at(t) [W, n * 3] at global step t; final distances [W] (inf where
+    a world diverged)."""
+    from modsnake_warp.evaluate import first_episode_ends
 
-    # as evaluate.run_episodes: each world's first episode end (a diverged world ends early, restarted, at inf)
-    final = torch.full((env.num_envs,), float("nan"), dtype=torch.float64)
-    for t in range(env.max_episode_length):
-        _, _, dones, _ = env.step(theta_at(t))
-        dones = dones.cpu()
-        first = dones & final.isnan()
-        if bool(first.any()):
-            ended = torch.full_like(final, float("nan"))
-            ended[dones] = env.last_final_dist.double().cpu()
-            final[first] = ended[first]
-    if bool(final.isnan().any()):
-        raise RuntimeError("the replay env did not end every episode within one episode's steps")
-    return final
+    t = iter(range(env.max_episode_length))
+    return first_episode_ends(env, None, lambda obs: theta_at(next(t)))
 
 
 def check_flags(*, episodes: int, candidates: int, fixed_detours: int, detour_window: tuple[float, float],

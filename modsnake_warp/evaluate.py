@@ -39,18 +39,10 @@ def reach_relative_threshold(spec, threshold: float) -> float:
 
 
 @torch.inference_mode()
-def run_episodes(env, act) -> dict:
-    """One full episode in every world of ``env`` (restarted, so the same goals every call) with ``act(obs_tensordict) -> actions``.
-
-    Returns ``success_rate``, ``mean_final_distance_m``, ``median_final_distance_m``, ``episodes``,
-    ``diverged_episodes`` (failures with final distance inf), the per-episode ``final_distance_m`` list and
-    ``success_rate_reach_relative``: the share within the threshold scaled by the arm's length over
-    :data:`REACH_RELATIVE_ARM_M` (``reach_relative_threshold_m``; 4 cm on 4 folds), labelled as such wherever shown.
-    """
-    obs = env.restart()
-    goal_r = env.goal_in_mount().norm(dim=1).double().cpu()
-    # Every world's first episode end: the time-out at the last step, or earlier where a world diverged (the env
-    # restarts it at once and reports it done with final distance inf, a failure).
+def first_episode_ends(env, obs, act) -> torch.Tensor:
+    """Step ``env`` from ``obs`` with ``act(obs) -> actions`` for one episode's steps; every world's final distance
+    [num_envs] float64 at its first episode end: the time-out at the last step, or earlier where a world diverged
+    (the env restarts it at once and reports it done with final distance inf, a failure)."""
     final = torch.full((env.num_envs,), float("nan"), dtype=torch.float64)
     for _ in range(env.max_episode_length):
         obs, _, dones, _ = env.step(act(obs))
@@ -62,6 +54,20 @@ def run_episodes(env, act) -> dict:
             final[first] = ended[first]
     if bool(final.isnan().any()):
         raise RuntimeError("evaluation env did not end every episode together; construct it fresh")
+    return final
+
+
+def run_episodes(env, act) -> dict:
+    """One full episode in every world of ``env`` (restarted, so the same goals every call) with ``act(obs_tensordict) -> actions``.
+
+    Returns ``success_rate``, ``mean_final_distance_m``, ``median_final_distance_m``, ``episodes``,
+    ``diverged_episodes`` (failures with final distance inf), the per-episode ``final_distance_m`` list and
+    ``success_rate_reach_relative``: the share within the threshold scaled by the arm's length over
+    :data:`REACH_RELATIVE_ARM_M` (``reach_relative_threshold_m``; 4 cm on 4 folds), labelled as such wherever shown.
+    """
+    obs = env.restart()
+    goal_r = env.goal_in_mount().norm(dim=1).double().cpu()
+    final = first_episode_ends(env, obs, act)
     thr = env.cfg.success_threshold
     rel = reach_relative_threshold(env.spec, thr)
     ok = final < thr
