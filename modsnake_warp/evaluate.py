@@ -57,6 +57,7 @@ def first_episode_ends(env, obs, act) -> torch.Tensor:
     return final
 
 
+@torch.inference_mode()
 def run_episodes(env, act) -> dict:
     """One full episode in every world of ``env`` (restarted, so the same goals every call) with ``act(obs_tensordict) -> actions``.
 
