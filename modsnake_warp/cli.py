@@ -270,7 +270,7 @@ def _add_compare_command(sub) -> None:
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")
     cp.add_argument("--quick", action="store_true",
-                    help="a smoke test of a minute or two: tiny worlds and networks, budget 3000, one seed")
+                    help="a smoke test of a minute or two: tiny worlds and networks, budget 8000, one seed")
     cp.add_argument("--report-only", action="store_true",
                     help="only rebuild the CSV, table and figures from the runs in --out")
     cp.add_argument("--scaling", nargs="+", default=None, metavar="DIR",

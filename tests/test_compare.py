@@ -134,7 +134,7 @@ def test_compare_config_rejects_bad_input():
 
 def test_quick_is_a_small_comparison_and_local_adds_the_pretrained_method(tmp_path):
     q = config_from_flags(True)
-    assert (q.budget, q.eval_every, q.seeds, q.quick) == (3000, 1000, (0,), True)
+    assert (q.budget, q.eval_every, q.seeds, q.quick) == (8000, 2000, (0,), True)
     assert config_from_flags(True, budget=5000, seeds=(1, 2)).budget == 5000
     full = config_from_flags(False)
     assert (full.budget, full.seeds, full.methods, full.folds) == (10_000_000, (0, 1, 2), ("reuse", "flat", "a3c"), 2)
@@ -284,7 +284,8 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     assert r2["points"][0]["env_steps"] == 0 and r2["layer1_env_steps"] == 0
     assert r2["points"][0]["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
     assert r2["local_env_steps"] == seam_steps and r2["env_steps"] <= cfg2.budget
-    per_it = 16 * 16 * ReuseConfig().decimation  # quick: 16 worlds x 16 global steps x control steps each
+    # quick: 16 worlds x the preset's global steps per iteration x control steps each
+    per_it = 16 * preset["runner"]["num_steps_per_env"] * ReuseConfig.from_dict(preset["reuse"]).decimation
     assert r2["env_steps"] == (cfg2.budget // per_it) * per_it  # the whole budget is layer 2's
 
 
@@ -298,13 +299,13 @@ def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
     assert "FAILED" not in printed and "| reuse:2 | " in printed
     assert "layer 2" in open(os.path.join(out, "logs", "reuse:2_seed0.log")).read()
     summary = json.load(open(os.path.join(out, "summary.json")))
-    assert (summary["budget"], summary["seeds"], summary["folds"], summary["dof"]) == (3000, [0], 3, 18)
+    assert (summary["budget"], summary["seeds"], summary["folds"], summary["dof"]) == (8000, [0], 3, 18)
     assert set(summary["methods"]) == {"reuse:2", "flat", "a3c"} and summary["step_resolution"] > 0
     rows = _read(os.path.join(out, "curves.csv"))
     assert tuple(rows[0]) == CURVE_COLUMNS
     for m in ("reuse:2", "flat", "a3c"):
         steps = [int(r["env_steps"]) for r in rows if r["method"] == m]
-        assert steps[0] == 0 and steps == sorted(steps) and 2000 <= steps[-1] <= 3000, (m, steps)
+        assert steps[0] == 0 and steps == sorted(steps) and 6000 <= steps[-1] <= 8000, (m, steps)
         assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in rows if r["method"] == m)
     layer2 = [int(r["env_steps"]) for r in rows if r["method"] == "reuse:2" and r["phase"] == "layer 2"]
     assert layer2[0] == 2 * 16 * 24  # layer 2 starts where layer 1's 2 iterations x 16 worlds x 24 steps end
@@ -313,7 +314,7 @@ def test_quick_parallel_comparison_on_three_folds(tmp_path, capsys):
     for sub in ("reuse_l1_2/seed0/global", "flat/seed0", "a3c/seed0"):  # every method trained the 3-fold snake
         assert json.load(open(os.path.join(out, sub, "spec.json")))["n"] == 3, sub
     for m in ("reuse_l1_2", "flat", "a3c"):  # no method trained past the budget (A3C's workers stop early enough)
-        assert json.load(open(os.path.join(out, m, "seed0", "curve.json")))["env_steps"] <= 3000, m
+        assert json.load(open(os.path.join(out, m, "seed0", "curve.json")))["env_steps"] <= 8000, m
     for name in ("success.png", "reward.png"):
         with open(os.path.join(out, name), "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -116,8 +116,9 @@ def test_only_layer_2_may_name_it(tmp_path, capsys):
     assert not os.path.exists(tmp_path / "l")
     assert main(["train", "global", "--out", str(tmp_path / "g"), "--set", "runner.actor.class_name=Transformer"]) == 2
     assert "preset.runner.actor.class_name" in capsys.readouterr().err
-    # the preset steers the last fold only; the fold-shared actor gives theta to every fold
-    assert main(["train", "global", "--out", str(tmp_path / "g"), "--local", str(tmp_path), *SHARED[:4]]) == 2
+    # theta on the last fold only; the fold-shared actor gives theta to every fold
+    assert main(["train", "global", "--out", str(tmp_path / "g"), "--local", str(tmp_path), *SHARED[:4],
+                 "--set", "reuse.theta_folds=1"]) == 2
     assert ("--set reuse.theta_folds: got 1 with runner.actor.class_name FoldSharedMLPModel, allowed: 0"
             in capsys.readouterr().err)
 

@@ -49,7 +49,7 @@ def test_compare_runs_skrl_ppo_beside_our_flat_ppo(tmp_path, capsys):
     assert set(summary["methods"]) == {"flat", "skrl_ppo"}
     curve = json.load(open(os.path.join(out, "skrl_ppo", "seed0", "curve.json")))
     steps = [p["env_steps"] for p in curve["points"]]
-    assert steps[0] == 0 and steps == sorted(steps) and steps[-1] == curve["env_steps"] <= 3000
+    assert steps[0] == 0 and steps == sorted(steps) and steps[-1] == curve["env_steps"] <= 8000
     assert all(p["phase"] == "skrl PPO" for p in curve["points"])
     capsys.readouterr()
     assert main(["compare", "--quick", "--methods", "flat", "skrl_ppo", "--out", out]) == 0

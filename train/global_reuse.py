@@ -3,15 +3,16 @@
 from .runner import ppo_runner
 
 PRESET = {
-    # Parallel worlds (each an n-fold snake). 1024 since theta acts every control step (reuse.decimation 1):
-    # the same physics per iteration as 256 worlds x 5 control steps, and 4x the samples per PPO update.
+    # Parallel worlds (each an n-fold snake): 1024 x 4 global steps x 50 control steps = 205k control steps and 4096
+    # theta samples per iteration (the runs of docs/lab/layer2.md §27).
     "num_envs": 1024,
     "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
     "update_threads": "auto",  # torch threads of the PPO update on a CPU ("auto": the usable cores, at most 4)
-    "iterations": 150,  # PPO iterations (ik_local + sub-goal, 2 folds, validation: 93.1 % at 25, 93.5 % at 125 of 150;
-    #                     the elbow anchor needed 300 for 93.0 %: docs/lab/layer2.md §17)
+    "iterations": 60,  # PPO iterations of the detour theta (4 global steps of 1 s each): 2 folds, validation, three
+    #                    layer-2 seeds: best at 60 / 50 / 30, every evaluation from 20 on above theta = 0
+    #                    (docs/lab/layer2.md §27)
     "seed": 0,
-    "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
+    "eval_every": 10,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
     # Validate the starting policy too (iteration 0: theta = 0, the zero-initialised output, is the anchors' prior),
@@ -24,19 +25,23 @@ PRESET = {
     "init_from": None,
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
-    # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight. theta on the last fold only: with a
-    # sub-goal noise on every fold the stochastic policy fails where the deterministic one succeeds (8 folds: 8-34 %
-    # of training episodes against 96 %) and PPO drifts from the prior (validation goals, 2 s per fold: 8 folds
-    # 96.0 % at 50 iterations against 48.1 % with theta on every fold; 6 folds 96.3-98.0 % against 91.0-92.1 %;
-    # 2 folds 96.5-97.1 % against 96.1-97.3 %; docs/lab/layer2.md §22). 0 = theta on every fold.
-    "reuse": {"theta_folds": 1},
+    # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight. A theta that detours (docs/lab/layer2.md
+    # §27-28): on every fold (theta_folds 0), held 1 s (decimation 50 control steps), acting in the first 3/4 of each
+    # episode, the plan alone in the last quarter. The misses of theta = 0 are stuck approaches that a detour, then
+    # the plan, unsticks (benchmarks/theta_oracle.py: 27 of 27 on 2 folds); a steady offset or a per-step noise does
+    # not. Held-out over the pipeline's seed-0 fold: 2 folds 98.3-98.4 % (3 seeds) against theta = 0's 97.6 % and
+    # the earlier default (theta on the last fold every control step)'s 97.5 %; 3 / 8 folds 99.1 / 91.0 % against
+    # 96.9 / 86.2 %. Where theta = 0 is near-perfect (4 folds, 99.8 % validation) training falls below it and
+    # keep_best returns theta = 0.
+    "reuse": {"theta_folds": 0, "decimation": 50, "theta_until": 0.75},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
-        num_steps_per_env=16,  # global steps (each = reuse.decimation control steps)
-        # theta = 0 is the anchors' prior (ik_local: 92 / 89 % on 2 / 4 folds at theta = 0, docs §17): start the
-        # policy there, and explore little (chosen with the old split / elbow anchors: theta noise of std 0.05
-        # alone took the split prior from 62 % to 35 %; not re-chosen for ik_local).
+        num_steps_per_env=4,  # global steps (each = reuse.decimation control steps): one 2-fold episode per iteration
+        # theta = 0 is the anchors' prior: start the policy there. The noise must be wide enough to try a detour of
+        # a few cm (init_std 0.3: 4.5 cm of sub-goal); 0.5 wrecks more episodes than it explores (2 folds, validation,
+        # the kept iterate: 98.5-99.4 % over three seeds at 0.3, 98.2 % at 0.5; docs/lab/layer2.md §27). The earlier
+        # default's 0.05 (theta every control step) stayed at theta = 0's level.
         zero_init_actor_output=True,
-        init_std=0.05,
+        init_std=0.3,
         hidden_dims=[256, 256],
         # Measured: adaptive KL at 1e-3 peaked at 91 % held-out after 4.6M steps, then collapsed to 61-71 %;
         # a fixed 3e-4 climbs steadily (docs/benchmarks.md).
