@@ -20,8 +20,8 @@ def test_gymnasium_env_checker_passes_on_one_world(stage, tiny_local_dir):
     from gymnasium.utils.env_checker import check_env
 
     kw = {"reach": SHORT, "spec": {"n": 2} if stage != "local" else {}}
-    if stage == "global":
-        kw["local"] = tiny_local_dir
+    if stage == "global":  # theta every control step: the preset's 1 s hold does not divide this short episode
+        kw.update(local=tiny_local_dir, reuse={"decimation": 1})
     env = snake_gym.SnakeEnv(stage, **kw)
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=3)
@@ -79,13 +79,15 @@ def test_registered_ids_and_their_kwargs(tiny_local_dir):
                        local=tiny_local_dir, spec={"n": 3}, reuse={"theta": "subgoal"}, torch_arrays=True)
     obs, _ = vec.reset(seed=0)
     assert isinstance(obs, torch.Tensor) and obs.shape == (3, vec.single_observation_space.shape[0])
-    # the global preset's task: theta (3 numbers, a sub-goal) on the last of the 3 folds only
-    assert vec.single_action_space.shape == (3,) and vec.single_action_space.high.max() == 1.0
+    # the global preset's task: theta (3 numbers, a sub-goal) on each of the 3 folds
+    assert vec.single_action_space.shape == (9,) and vec.single_action_space.high.max() == 1.0
     env = gym.make("ModSnake-Reach-Fold-v0")
     assert env.action_space.shape == (6,)
     from modsnake_warp.validate import ConfigError
 
     with pytest.raises(ConfigError, match=r"local: missing"):
         gym.make("ModSnake-Reach-Reuse-v0")
+    with pytest.raises(ConfigError, match=r"ReuseConfig.decimation: 50 does not divide the episode's 20 control"):
+        gym.make("ModSnake-Reach-Reuse-v0", local=tiny_local_dir, reach=SHORT)  # one line, not a traceback
     with pytest.raises(ConfigError, match=r"ReachConfig.episode_s"):
         gym.make("ModSnake-Reach-Fold-v0", reach={"episode_s": -1.0})
