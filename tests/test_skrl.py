@@ -15,14 +15,18 @@ from modsnake_warp.validate import ConfigError  # noqa: E402
 
 @pytest.mark.parametrize("stage", ["flat", "global"])
 def test_skrl_ppo_trains_the_task_and_is_judged_like_every_method(stage, tiny_local_dir, tmp_path):
-    out = str(tmp_path / stage)
-    kw = {"local": tiny_local_dir} if stage == "global" else {}
-    m = train_skrl_ppo(stage, out, num_envs=32, env_steps=32 * 24 * 3 + 5, spec={"n": 2}, eval_episodes=16,
-                       quiet=True, **kw)
+    from modsnake_warp.envs import ReuseConfig
     from modsnake_warp.train.presets import load_preset
 
-    rollout = 32 * load_preset(stage)["runner"]["num_steps_per_env"]
-    assert m["env_steps"] == (32 * 24 * 3 + 5) // rollout * rollout  # whole rollouts of all worlds, within budget
+    out = str(tmp_path / stage)
+    kw = {"local": tiny_local_dir} if stage == "global" else {}
+    preset = load_preset(stage)
+    # control steps of one rollout of all worlds: a global step holds theta for the preset's decimation
+    per = ReuseConfig.from_dict(preset["reuse"]).decimation if stage == "global" else 1
+    rollout = 32 * preset["runner"]["num_steps_per_env"] * per
+    budget = 2 * rollout + rollout // 2
+    m = train_skrl_ppo(stage, out, num_envs=32, env_steps=budget, spec={"n": 2}, eval_episodes=16, quiet=True, **kw)
+    assert m["env_steps"] == 2 * rollout  # whole rollouts of all worlds, within budget, in control steps
     assert m["eval_episodes"] == 16 and 0.0 <= m["success_rate"] <= 1.0
     assert json.load(open(os.path.join(out, "metrics.json")))["success_rate"] == m["success_rate"]
     saved = torch.load(os.path.join(out, "policy.pt"), weights_only=False)

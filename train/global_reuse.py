@@ -26,13 +26,14 @@ PRESET = {
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
     # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight. A theta that detours (docs/lab/layer2.md
-    # §27-28): on every fold (theta_folds 0), held 1 s (decimation 50 control steps), acting in the first 3/4 of each
-    # episode, the plan alone in the last quarter. The misses of theta = 0 are stuck approaches that a detour, then
-    # the plan, unsticks (benchmarks/theta_oracle.py: 27 of 27 on 2 folds); a steady offset or a per-step noise does
-    # not. Held-out over the pipeline's seed-0 fold: 2 folds 98.3-98.4 % (3 seeds) against theta = 0's 97.6 % and
-    # the earlier default (theta on the last fold every control step)'s 97.5 %; 3 / 8 folds 99.1 / 91.0 % against
-    # 96.9 / 86.2 %. Where theta = 0 is near-perfect (4 folds, 99.8 % validation) training falls below it and
-    # keep_best returns theta = 0.
+    # §27-28): on every fold (theta_folds 0), held 1 s (decimation 50 control steps: an episode must be a whole
+    # number of holds), acting in the first 3/4 of each episode, the plan alone in the last quarter. The misses of
+    # theta = 0 are stuck approaches that a detour, then the plan, unsticks (benchmarks/theta_oracle.py, 2 folds,
+    # validation goals: 27 of 27; a steady offset on both folds none). Chosen on validation (2 folds over the
+    # pipeline's seed-0 fold, three layer-2 seeds: kept iterates 98.5-99.4 % against theta = 0's 97.3 % and the
+    # earlier default's (theta on the last fold every control step) best 97.8 %). Where training does not beat
+    # theta = 0 on validation keep_best returns theta = 0 (4 folds); on 6 folds (one seed) it kept an iterate 0.2
+    # points above theta = 0 on validation that is 2.2 points below it held-out.
     "reuse": {"theta_folds": 0, "decimation": 50, "theta_until": 0.75},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
         num_steps_per_env=4,  # global steps (each = reuse.decimation control steps): one 2-fold episode per iteration

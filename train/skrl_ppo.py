@@ -63,12 +63,13 @@ def _models(observation_space, action_space, device, hidden, init_std: float, va
     return Policy().to(device), Value().to(device)
 
 
-def rollout_updates(env_steps: int, rollouts: int, num_envs: int) -> int:
-    """How many whole rollouts of all worlds fit ``env_steps`` (one-line error when not even one does)."""
-    updates = env_steps // (rollouts * num_envs)
+def rollout_updates(env_steps: int, rollouts: int, num_envs: int, control_steps: int = 1) -> int:
+    """How many whole rollouts of all worlds fit ``env_steps`` control steps, each env step being ``control_steps``
+    of them (layer 2's decimation; one-line error when not even one rollout fits)."""
+    updates = env_steps // (rollouts * num_envs * control_steps)
     if updates < 1:
         raise ConfigError(f"env_steps: got {env_steps}, allowed: at least one rollout of all worlds "
-                          f"({rollouts * num_envs} steps)")
+                          f"({rollouts * num_envs * control_steps} steps)")
     return updates
 
 
@@ -111,10 +112,11 @@ def sequential_trainer(env, agent, *, updates: int, rollouts: int, curve, quiet:
 
 
 def train_and_judge(trainer, chunk: int, *, updates: int, rollouts: int, num_envs: int, act, curve,
-                    build_test_env, eval_episodes: int) -> tuple[float, dict]:
+                    build_test_env, eval_episodes: int, control_steps: int = 1) -> tuple[float, dict]:
     """Run ``trainer`` for ``updates`` rollouts (judging ``act`` on ``curve``'s held-out env at its intervals), then
     judge ``act`` on ``eval_episodes`` held-out goals; returns (training wall [s], the held-out result).
-    ``build_test_env(episodes)`` builds the task's held-out env."""
+    ``build_test_env(episodes)`` builds the task's held-out env; the curve counts ``control_steps`` simulator
+    control steps per env step of each world."""
     from modsnake_warp.evaluate import run_episodes
 
     test_env = build_test_env(eval_episodes)
@@ -129,7 +131,7 @@ def train_and_judge(trainer, chunk: int, *, updates: int, rollouts: int, num_env
             trainer.train()
             done += chunk
             if curve is not None:
-                info = {"env_steps": done * num_envs, "wall_s": time.time() - t0, "task_reward": None}
+                info = {"env_steps": done * num_envs * control_steps, "wall_s": time.time() - t0, "task_reward": None}
                 curve.after_iteration(act, info, last=done >= updates * rollouts)
     wall = time.time() - t0
     return wall, run_episodes(test_env, act)
@@ -183,7 +185,9 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     vec = SnakeVectorEnv(stage, num_envs, torch_arrays=True, seed=seed, **task)
     env = wrap_env(vec, wrapper="gymnasium")
     rollouts = runner["num_steps_per_env"]
-    updates = rollout_updates(env_steps, rollouts, num_envs)
+    # env steps are simulator control steps, as for every method: a global step holds theta for the decimation's
+    per = int(getattr(vec.env, "control_steps_per_step", 1))
+    updates = rollout_updates(env_steps, rollouts, num_envs, per)
     actor = runner["actor"]
     policy, value = _models(env.observation_space, env.action_space, env.device, actor["hidden_dims"],
                             actor["distribution_cfg"]["init_std"])
@@ -208,10 +212,10 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
 
     wall, final = train_and_judge(
         trainer, chunk, updates=updates, rollouts=rollouts, num_envs=num_envs, act=act, curve=curve,
-        eval_episodes=eval_episodes,
+        eval_episodes=eval_episodes, control_steps=per,
         build_test_env=lambda episodes: build_task_env(stage, episodes, seed=HELD_OUT_SEED, held_out=True, **task))
     saved = {"policy": policy.state_dict(), "preprocessor": scaler.state_dict() if scaler is not None else None}
     return save_run(out, saved, {
         "stage": stage, "trainer": f"skrl {skrl.__version__} PPO", **held_out_fields(final),
-        "env_steps": updates * rollouts * num_envs, "num_envs": num_envs, "train_wall_s": round(wall, 2), "seed": seed,
+        "env_steps": updates * rollouts * num_envs * per, "num_envs": num_envs, "train_wall_s": round(wall, 2), "seed": seed,
         "device": device, "task": {k: v for k, v in task.items() if k != "device"}})

@@ -5,7 +5,8 @@
 # held-out at the kept iterate. Beside it, for n in $LFOLDS, seed 0 with the variant flags $VSET (default a third of
 # the learning rate: do long stacks keep their early gain?), tagged $VTAG.
 # Run in the background:  setsid nohup bash benchmarks/gpu/detour.sh > /tmp/dt.log 2>&1 &
-# and poll with `bash benchmarks/gpu/poll.sh /tmp/dt`. Expects the wheels installed in /tmp/site (compare.sh).
+# and poll with `bash benchmarks/gpu/poll.sh /tmp/dt`. Expects the wheels installed in /tmp/site (compare.sh), and
+# $PIPE carried to the machine (runs/ is git-ignored: name it in the call's carry).
 # A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 LFOLDS=2 IT=1 EPISODES=16
 set -u
 REPO=$(cd "$(dirname "$0")/../.." && pwd)
@@ -15,6 +16,7 @@ W=${W:-1024}; IT=${IT:-60}; EPISODES=${EPISODES:-1000}
 FOLDS=${FOLDS:-2 3 4 6 8}; SEEDS=${SEEDS:-0 1 2}; LFOLDS=${LFOLDS-4 6 8}
 VSET=${VSET:---set runner.algorithm.learning_rate=0.0001}; VTAG=${VTAG:-lr1e-4}
 PIPE=${PIPE:-$REPO/runs/sv/s0_stack}
+[ -f "$PIPE/policy.pt" ] || { echo "detour.sh: PIPE: no policy.pt in $PIPE" >&2; exit 2; }
 mkdir -p "$R"
 R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
 : > "$R/status"
