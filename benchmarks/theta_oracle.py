@@ -100,6 +100,19 @@ def check_flags(*, episodes: int, candidates: int, fixed_detours: int, detour_wi
         raise ConfigError(f"--detour-scale: got {detour_scale}, allowed: 0 < scale <= 1")
 
 
+def _check_replay(replay: "torch.Tensor", first: "torch.Tensor", where: str) -> float:
+    """RuntimeError unless theta = 0 replayed (``replay``) ends where the first run did (``first``), both final
+    distances [N]: else the replay is not the same episode. Returns their largest difference over the finite ones."""
+    import torch
+
+    if not torch.allclose(replay, first, atol=1e-4):
+        worst = float((replay - first).abs().max())
+        raise RuntimeError(f"theta = 0 replayed {where} ends {worst:.4f} m from the first run: the replay is not the "
+                           "same episode")
+    fin = first.isfinite()
+    return float((replay[fin] - first[fin]).abs().max()) if fin.any() else 0.0
+
+
 def _finite(x: float) -> float | None:
     """A distance for JSON: None where a world diverged (inf), which JSON cannot hold."""
     return round(x, 4) if x == x and abs(x) != float("inf") else None
@@ -154,14 +167,8 @@ def oracle(local, n: int, *, episodes: int, candidates: int, goal_seed: int, see
     off = theta.clone()
     off[detour.repeat(m).to(env.device)] = 0  # the detours outside their window; the other kinds hold throughout
     final = _episode(env, lambda t: theta if lo <= t < hi else off).view(m, K)
-    replay0 = final[:, 0]
-    if not torch.allclose(replay0, final0[missed], atol=1e-4):
-        worst = float((replay0 - final0[missed]).abs().max())
-        raise RuntimeError(f"theta = 0 replayed from the saved start ends {worst:.4f} m from the first run: the replay "
-                           "is not the same episode")
+    out["replay_of_theta_zero_max_diff_m"] = _check_replay(final[:, 0], final0[missed], "from the saved start")
     ok = final < thr  # [m, K]
-    fin = final0[missed].isfinite()
-    out["replay_of_theta_zero_max_diff_m"] = float((replay0[fin] - final0[missed][fin]).abs().max()) if fin.any() else 0.0
     out["theta_zero_final_distance_of_misses_m"] = [_finite(float(x)) for x in final0[missed]]
     out["best_final_distance_of_misses_m"] = [_finite(float(x)) for x in final.min(1).values]
     out["rescued_by_any"] = int(ok[:, 1:].any(1).sum())
@@ -197,9 +204,7 @@ def _fixed_detours(local, spec, task, reuse, start, final0, D, goal_seed, window
     lo, hi = (round(env.max_episode_length * f) for f in window)
     final = _episode(env, lambda t: theta if lo <= t < hi else zero).view(D + 1, W)
     finite = final0.isfinite()
-    if not torch.allclose(final[0][finite], final0[finite], atol=1e-4):
-        raise RuntimeError("theta = 0 replayed on every goal ends away from the first run: the replay is not the same "
-                           "episode")
+    _check_replay(final[0][finite], final0[finite], "on every goal")
     final = final[1:]
     thr = task.success_threshold
     ok, ok0 = final < thr, (final0 < thr).unsqueeze(0)
