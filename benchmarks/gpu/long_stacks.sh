@@ -1,8 +1,6 @@
 #!/usr/bin/env bash
-# Written for layer 2's preset before 2026-12-21 (theta on the last fold every control step, 16 steps per iteration);
-# under today's detour preset (docs/lab/layer2.md §28) one layer-2 iteration is 12.5x that physics: pin the old
-# flags (--set reuse.theta_folds=1 --set reuse.decimation=1 --set reuse.theta_until=1
-# --set runner.num_steps_per_env=16 --set runner.actor.distribution_cfg.init_std=0.05) or cut the iterations.
+# Written for layer 2's preset before 2026-12-21: under today's detour preset a layer-2 iteration is 12.5x that
+# physics; pin the old preset's flags (listed in docs/lab/layer2.md §28, "The default") or cut the iterations.
 # Issues #29 and #24 on the device machine (one GPU), every run side by side after one warm-up:
 #   bench    the GPU physics of the default (servo) snake: chain solver against Newton's MuJoCo solver at 4k / 16k /
 #            65k worlds (run beside the warm-up's compile, which is CPU work: compare the ratio, not the absolutes);

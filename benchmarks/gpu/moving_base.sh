@@ -1,8 +1,6 @@
 #!/usr/bin/env bash
-# Written for layer 2's preset before 2026-12-21 (theta on the last fold every control step, 16 steps per iteration);
-# under today's detour preset (docs/lab/layer2.md §28) one layer-2 iteration is 12.5x that physics: pin the old
-# flags (--set reuse.theta_folds=1 --set reuse.decimation=1 --set reuse.theta_until=1
-# --set runner.num_steps_per_env=16 --set runner.actor.distribution_cfg.init_std=0.05) or cut the iterations.
+# Written for layer 2's preset before 2026-12-21: under today's detour preset a layer-2 iteration is 12.5x that
+# physics; pin the old preset's flags (listed in docs/lab/layer2.md §28, "The default") or cut the iterations.
 # Issue #14 §2's lead "train the fold on a moving base", on the device machine (one GPU):
 #   1. fold policies, 4096 worlds: the 99.3 % fold ($LOCAL) trained 150 iterations more on a grounded mount (the
 #      control), on a carrier swinging 0.15 rad and 0.3 rad (ReachConfig.base_motion), and one trained from scratch

@@ -1,8 +1,6 @@
 #!/usr/bin/env bash
-# Written for layer 2's preset before 2026-12-21 (theta on the last fold every control step, 16 steps per iteration);
-# under today's detour preset (docs/lab/layer2.md §28) one layer-2 iteration is 12.5x that physics: pin the old
-# flags (--set reuse.theta_folds=1 --set reuse.decimation=1 --set reuse.theta_until=1
-# --set runner.num_steps_per_env=16 --set runner.actor.distribution_cfg.init_std=0.05) or cut the iterations.
+# Written for layer 2's preset before 2026-12-21: under today's detour preset a layer-2 iteration is 12.5x that
+# physics; pin the old preset's flags (listed in docs/lab/layer2.md §28, "The default") or cut the iterations.
 # Issue 29's levers 1, 3 and 5 on the device machine (one GPU), every fold policy over three seeds:
 #   fold policies from scratch, 4096 worlds, $IT_L iterations (the local preset otherwise): grounded with delta
 #   actions (the control), grounded with absolute actions (lever 1: a settled fold holds a constant command), and
