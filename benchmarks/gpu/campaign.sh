@@ -6,25 +6,17 @@
 # Steps run from /tmp so that the installed package (with kernels/ and train/ mapped in), not the checkout's
 # modsnake_warp/ folder, is imported.
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/gpu}
-mkdir -p "$R"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
-cd /tmp
-step() {
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  timeout "$limit" "$@" > "$R/$name.log" 2>&1
-  echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
-M="python3 -m modsnake_warp.cli"
-step tests 300 python3 -m pytest -q -p no:cacheprovider -k cuda "$REPO/tests"
-step bench 720 $M bench --device cuda:0 --worlds 4096 16384 65536 --envs sim local reuse flat \
+KEEP_STATUS=1
+campaign_dir
+job tests 300 python3 -m pytest -q -p no:cacheprovider -k cuda "$REPO/tests"
+job bench 720 $M bench --device cuda:0 --worlds 4096 16384 65536 --envs sim local reuse flat \
   --solvers chain mujoco --seconds 2 --out "$R/bench_gpu.json"
-step local 420 $M train local --device cuda:0 --num-envs 4096 --iterations 60 --set eval_every=10 --out "$R/local4096"
-step global 420 $M train global --local "$R/local4096" --device cuda:0 --num-envs 4096 --iterations 60 \
+job local 420 $M train local --device cuda:0 --num-envs 4096 --iterations 60 --set eval_every=10 --out "$R/local4096"
+job global 420 $M train global --local "$R/local4096" --device cuda:0 --num-envs 4096 --iterations 60 \
   --set eval_every=10 --out "$R/global4096"
-step local_chain 420 $M train local --device cuda:0 --num-envs 4096 --iterations 60 --set eval_every=10 \
+job local_chain 420 $M train local --device cuda:0 --num-envs 4096 --iterations 60 --set eval_every=10 \
   --set spec.solver=chain --out "$R/local4096_chain"
-step pipeline 900 $M pipeline --device cuda:0 --out "$R/pipeline"
-echo "== all done $(date +%T)" >> "$R/status"
+job pipeline 900 $M pipeline --device cuda:0 --out "$R/pipeline"
+all_done

@@ -14,7 +14,7 @@
 # This script as it stands (16 processes of 4096 worlds): 37-47k steps/s each, ~670k/s in all, 17 minutes after a
 # 1-minute warm-up (docs/lab/comparison.md §15, docs/gpu/compare_h100_s5/).
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/cmp}
 LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
@@ -23,26 +23,16 @@ B2=${B2:-15000000}; B4=${B4:-35000000}; B8=${B8:-30000000}  # env-step budgets p
 # layer-1 iterations of reuse from scratch: 60 of 4096 worlds = 5.9M steps, where the 500-iteration fold policy
 # that reuse_pretrained reuses was at 98.4 % on validation goals (runs/gpu_local_servo/metrics.json)
 L1=${L1:-60}
-mkdir -p "$R"
-R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)  # absolute: the runs start from /tmp
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-cd /tmp
-M="python3 -m modsnake_warp.cli"
-run() {  # run NAME LIMIT CMD...: in the background, its log and exit code under $R
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  ( timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status" ) &
-}
+campaign_dir LOCAL
 C="--device $DEV --num-envs $W --methods reuse:$L1 reuse_pretrained flat --local $LOCAL"
 
 # 0. a smoke comparison compiles every CUDA module the runs share, once, before they start side by side
-run warm 900 $M compare --quick --device $DEV --methods reuse reuse_pretrained flat --local $LOCAL --out "$R/warm"
+job warm 900 $M compare --quick --device $DEV --methods reuse reuse_pretrained flat --local $LOCAL --out "$R/warm" &
 wait
 
 # 1. the comparisons (each child logs under its --out/logs): 16 processes at once (the host has 16 cores)
-run c4 1800 $M compare --folds 4 --budget "$B4" --eval-every 2000000 $C --seeds 0 1 2 --jobs 9 --out "$R/c4"
-run c8 1800 $M compare --folds 8 --budget "$B8" --eval-every 2000000 $C --seeds 0 --jobs 3 --out "$R/c8"
-run c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 4 --out "$R/c2"
+job c4 1800 $M compare --folds 4 --budget "$B4" --eval-every 2000000 $C --seeds 0 1 2 --jobs 9 --out "$R/c4" &
+job c8 1800 $M compare --folds 8 --budget "$B8" --eval-every 2000000 $C --seeds 0 --jobs 3 --out "$R/c8" &
+job c2 1800 $M compare --folds 2 --budget "$B2" $C --seeds 0 1 2 --jobs 4 --out "$R/c2" &
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

@@ -9,7 +9,7 @@
 # $PIPE carried to the machine (runs/ is git-ignored: name it in the call's carry).
 # A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 LFOLDS=2 IT=1 EPISODES=16
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/dt}
 DEV=${DEV:-cuda:0}
 W=${W:-1024}; IT=${IT:-60}; EPISODES=${EPISODES:-1000}
@@ -17,19 +17,9 @@ FOLDS=${FOLDS:-2 3 4 6 8}; SEEDS=${SEEDS:-0 1 2}; LFOLDS=${LFOLDS-4 6 8}
 VSET=${VSET:---set runner.algorithm.learning_rate=0.0001}; VTAG=${VTAG:-lr1e-4}
 PIPE=${PIPE:-$REPO/runs/sv/s0_stack}
 [ -f "$PIPE/policy.pt" ] || { echo "detour.sh: PIPE: no policy.pt in $PIPE" >&2; exit 2; }
-mkdir -p "$R"
-R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
-M="python3 -m modsnake_warp.cli"
+campaign_dir PIPE
 DETOUR="--set reuse.theta_folds=0 --set reuse.theta_until=0.75 --set reuse.decimation=50
   --set runner.num_steps_per_env=4 --set runner.actor.distribution_cfg.init_std=0.3"
-job() {  # job NAME CMD...: its log and exit code under $R
-  local name=$1; shift
-  echo "== $name start $(date +%T)" >> "$R/status"
-  "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
 g() {  # g NAME N SEED FLAGS...: one detour layer 2
   local name=$1 n=$2 seed=$3; shift 3
   # shellcheck disable=SC2086
@@ -46,4 +36,4 @@ for n in $LFOLDS; do
   g "n${n}_s0_$VTAG" "$n" 0 $VSET &
 done
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

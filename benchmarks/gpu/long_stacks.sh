@@ -24,7 +24,7 @@
 # Parts are skipped with BW="" (bench), FSEEDS="" (lever 1), B36=0 (flat36), GN="" (layer 2 over $PIPE).
 # A smoke run of the script itself on any device: DEV=cpu BW=64 W=16 IT_G=2 IT_L=2 IT_G4=2 B36=2000 EV36=1000 EPISODES=8
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/ls}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}; IT_G=${IT_G:-300}; IT_L=${IT_L:-200}; IT_G4=${IT_G4:-150}; EPISODES=${EPISODES:-300}
@@ -35,17 +35,7 @@ GSET=${GSET:-}; GTAG=${GTAG:-}; GSET2=${GSET2:-}; GTAG2=${GTAG2:-}; SEEDS2=${SEE
 LRUNS=${LRUNS:-}; LSEEDS=${LSEEDS:-0 1 2}; LW=${LW:-1024}; IT_LL=${IT_LL:-300}
 CMP=${CMP:-}; EVC=${EVC:-2000000}; CJOBS=${CJOBS:-2}; CSEEDS=${CSEEDS:-0}
 PIPE=${PIPE:-$REPO/runs/pipe_local}
-mkdir -p "$R"
-R=$(cd "$R" && pwd); PIPE=$(cd "$PIPE" && pwd)
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
-M="python3 -m modsnake_warp.cli"
-job() {  # job NAME LIMIT CMD...: its log and exit code under $R
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
+campaign_dir PIPE
 warm() {  # every CUDA module the runs share, compiled once before they start side by side
   job warm_local 900 $M train local --device "$DEV" --num-envs 64 --iterations 1 --set eval_episodes=64 --out "$R/warm_l" &&
     job warm_global 900 $M train global --local "$R/warm_l" --device "$DEV" --num-envs 64 --iterations 1 \
@@ -107,4 +97,4 @@ done
 [ "$B36" != 0 ] && job flat36 1800 $M compare --folds 6 --methods flat --budget "$B36" --eval-every "$EV36" --seeds 0 --device "$DEV" \
   --num-envs "$W" --out "$R/flat36" &
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

@@ -15,21 +15,12 @@
 # Run in the background:  setsid bash benchmarks/gpu/moving_base.sh > /tmp/mb/mb.log 2>&1 &
 # (W, IT_FT, IT_SCRATCH, IT_G, EPISODES shrink it for a smoke run) and poll with `bash benchmarks/gpu/poll.sh /tmp/mb`. Expects /tmp/site as compare.sh does.
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/mb}
 LOCAL=${LOCAL:-$REPO/runs/gpu_local_servo}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}; IT_FT=${IT_FT:-150}; IT_SCRATCH=${IT_SCRATCH:-200}; IT_G=${IT_G:-150}; EPISODES=${EPISODES:-300}
-mkdir -p "$R"
-R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-M="python3 -m modsnake_warp.cli"
-job() {  # job NAME LIMIT CMD...: its log and exit code under $R
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
+campaign_dir LOCAL
 stacks() {  # stacks NAME DIR: layer 2 on 4 folds (GPU) and theta = 0 on 3, 4, 6 folds (CPU) over fold policy DIR
   [ -f "$2/policy.pt" ] || return
   job "g4_$1" 900 $M train global --local "$2" --device $DEV --num-envs $W --iterations $IT_G \
@@ -45,7 +36,6 @@ finetune() {  # finetune NAME MOTION: $IT_FT more iterations of $LOCAL's weights
     --set reach.base_motion="$2" --out "$R/$1"
   stacks "$1" "$R/$1"
 }
-cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
 scratch() {  # scratch NAME SEED MOTION: a fold policy from scratch ($IT_SCRATCH iterations), then its stacks
   job "$1" 1200 $M train local --device $DEV --num-envs $W --iterations $IT_SCRATCH --set eval_every=25 --seed "$2" \
     --set reach.base_motion="$3" --out "$R/$1"
@@ -62,7 +52,7 @@ if [ "${PART:-1}" = 2 ]; then  # the follow-up: from-scratch controls and seeds,
   [ -d "$G" ] && job g6_scratch_bm30 900 $M train global --local "$G/local" --device $DEV --num-envs $W \
     --iterations 300 --set eval_every=25 --set spec.n=6 --out "$R/g6_scratch_bm30" &
   wait
-  echo "== all done $(date +%T)" >> "$R/status"
+  all_done
   exit 0
 fi
 if [ "${PART:-1}" = 3 ]; then  # R=/tmp/mb3: seed 1 at 0.6 rad, 0.9 rad, and 2 / 3 / 4 folds over PART 2's 0.6 rad fold
@@ -76,7 +66,7 @@ if [ "${PART:-1}" = 3 ]; then  # R=/tmp/mb3: seed 1 at 0.6 rad, 0.9 rad, and 2 /
       --iterations $IT_G --set eval_every=25 --set spec.n=$n --out "$R/g${n}_scratch_bm60" &
   done
   wait
-  echo "== all done $(date +%T)" >> "$R/status"
+  all_done
   exit 0
 fi
 if [ "${PART:-1}" = 4 ]; then  # R=/tmp/mb4: 0.9 rad seed 1 with layer 2 on 4 folds, and 6 folds over PART 3's 0.9 rad fold
@@ -88,7 +78,7 @@ if [ "${PART:-1}" = 4 ]; then  # R=/tmp/mb4: 0.9 rad seed 1 with layer 2 on 4 fo
   [ -d "$F" ] && job g6_scratch_bm90 900 $M train global --local "$F" --device $DEV --num-envs $W --iterations 300 \
     --set eval_every=25 --set spec.n=6 --out "$R/g6_scratch_bm90" &
   wait
-  echo "== all done $(date +%T)" >> "$R/status"
+  all_done
   exit 0
 fi
 # each fold policy's stacks start as soon as it is trained
@@ -98,4 +88,4 @@ finetune ft_bm15 0.15 &
 finetune ft_bm30 0.3 &
 scratch scratch_bm30 0 0.3 &
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

@@ -16,21 +16,13 @@
 # Run in the background:  setsid nohup bash benchmarks/gpu/reuse_levers.sh > /tmp/rl.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/rl`. Expects the wheels installed in /tmp/site (compare.sh).
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/rl}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}; IT_L=${IT_L:-200}; IT_G=${IT_G:-150}; EPISODES=${EPISODES:-300}; SEEDS=${SEEDS:-0 1 2}
-mkdir -p "$R"
-R=$(cd "$R" && pwd)
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-M="python3 -m modsnake_warp.cli"
+PIPE=${PIPE:-$REPO/runs/pipe_local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
+campaign_dir PIPE
 IKL="--set reuse.anchor=ik_local --set reuse.plan_every=1 --set reuse.plan_iterations=5"
-job() {  # job NAME LIMIT CMD...: its log and exit code under $R
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
 stacks() {  # stacks NAME DIR TAPER: theta = 0 on 4 and 8 folds (elbow and ik_local anchors), layer 2 on 4 folds
   [ -f "$2/policy.pt" ] || return
   for n in 4 8; do
@@ -52,9 +44,7 @@ fold() {  # fold NAME SEED TAPER SET...: a fold policy from scratch, then its st
     "$@" --out "$R/$name"
   stacks "$name" "$R/$name" "$taper"
 }
-PIPE=${PIPE:-$REPO/runs/pipe_local}  # the CPU pipeline's fold policy (modsnake pipeline's layer 1), if carried
 if [ "${PART:-1}" = table ]; then  # R=/tmp/rlt: the scaling table's layer 2, ik_local + sub-goal over $PIPE, 3 seeds
-  PIPE=$(cd "$PIPE" && pwd); cd /tmp
   for n in ${FOLDS:-2 3 4 6 8}; do
     for s in $SEEDS; do  # shellcheck disable=SC2086
       job "g${n}_s$s" 1500 $M train global --local "$PIPE" --device $DEV --num-envs $W --iterations $IT_G --seed $s \
@@ -62,22 +52,20 @@ if [ "${PART:-1}" = table ]; then  # R=/tmp/rlt: the scaling table's layer 2, ik
     done
   done
   wait
-  echo "== all done $(date +%T)" >> "$R/status"
+  all_done
   exit 0
 fi
 if [ -f "$PIPE/policy.pt" ]; then
-  PIPE=$(cd "$PIPE" && pwd)
   stacks pipe "$PIPE" 0.2 &
   for n in 6 8; do  # shellcheck disable=SC2086
     job "g${n}_pipe_ikl" 1500 $M train global --local "$PIPE" --device $DEV --num-envs $W --iterations $IT_G \
       --set eval_every=25 --set spec.n=$n --set reuse.theta=subgoal $IKL --out "$R/g${n}_pipe_ikl" &
   done
 fi
-cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
 for s in $SEEDS; do
   fold "delta_s$s" "$s" 0.2 &
   fold "abs_s$s" "$s" 0 --set reach.action_mode=absolute &
   fold "bm90_s$s" "$s" 0.2 --set reach.base_motion=0.9 &
 done
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

@@ -9,7 +9,7 @@
 # Every run writes its own directory and log under $R; $R/status says which finished and how. The GPU is far
 # from busy with one run of 4096 worlds, so the runs of a phase go side by side.
 set -u
-REPO=$(cd "$(dirname "$0")/../.." && pwd)
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/gpu}
 VARIANT_LOCAL=${VARIANT_LOCAL:-$REPO/runs/local_chain}
 W=${W:-4096}
@@ -19,16 +19,10 @@ if [ "${SMOKE:-0}" = 1 ]; then IT_L=2; IT_F=2; IT_G=2; IT_G8=2; EV="--set eval_e
 else IT_L=${IT_L:-500}; IT_F=${IT_F:-1000}; IT_G=${IT_G:-300}; IT_G8=${IT_G8:-400}; EV=""; fi
 # LOCAL=DIR: skip phases 0-1 and run layer 2 over that fold policy (a second call after a first one's phase 1)
 LOCAL=${LOCAL:-}
-mkdir -p "$R"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
-cd /tmp
-M="python3 -m modsnake_warp.cli"
+KEEP_STATUS=1  # a second call (LOCAL=DIR) appends to the first one's status
+campaign_dir VARIANT_LOCAL LOCAL
 D="--device $DEV --num-envs $W"
-run() {  # run NAME LIMIT CMD...: in the background, its log and exit code under $R
-  local name=$1 limit=$2; shift 2
-  echo "== $name start $(date +%T)" >> "$R/status"
-  ( timeout "$limit" "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status" ) &
-}
+run() { job "$@" & }  # run NAME LIMIT CMD...: job in the background
 
 if [ -z "$LOCAL" ]; then
 # 0. compile every module once before the runs that share the kernel cache start side by side
@@ -75,4 +69,4 @@ if [ -d "$VARIANT_LOCAL" ]; then
   done
 fi
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done

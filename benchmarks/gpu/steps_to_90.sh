@@ -6,25 +6,16 @@
 # Run in the background:  setsid nohup bash benchmarks/gpu/steps_to_90.sh > /tmp/s90.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/s90` (it packs the results so far into $OUT).
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md).
-# A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 L1=2 BR=3000 BF=3000 ER=1000 EF=1000 QUICK=--quick
+# A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 L1=2 BR=8000 BF=8000 ER=2000 EF=2000 QUICK=--quick
 set -u
+. "$(dirname "$0")/common.sh"
 R=${R:-/tmp/s90}
 DEV=${DEV:-cuda:0}
 W=${W:-4096}; FOLDS=${FOLDS:-4 6 8}; SEEDS=${SEEDS:-0 1 2}
 # 60 layer-1 iterations of 4096 worlds = 5.9M steps (benchmarks/gpu/compare.sh: 98.4 % validation there)
 L1=${L1:-60}; BR=${BR:-10000000}; BF=${BF:-30000000}; ER=${ER:-1000000}; EF=${EF:-2000000}
 QUICK=${QUICK:-}
-mkdir -p "$R"
-R=$(cd "$R" && pwd)
-: > "$R/status"
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1 OMP_NUM_THREADS=1
-cd /tmp  # not the checkout: python -m would import its unmapped modsnake_warp/ before /tmp/site
-M="python3 -m modsnake_warp.cli"
-job() {  # job NAME CMD...: its log and exit code under $R
-  local name=$1; shift
-  echo "== $name start $(date +%T)" >> "$R/status"
-  "$@" > "$R/$name.log" 2>&1; echo "== $name rc=$? end $(date +%T)" >> "$R/status"
-}
+campaign_dir
 nseeds=$(echo $SEEDS | wc -w)
 # every CUDA module the runs share, compiled once before they start side by side
 # shellcheck disable=SC2086
@@ -38,4 +29,4 @@ for n in $FOLDS; do
     --jobs "$nseeds" --device "$DEV" --num-envs "$W" $QUICK --out "$R/n${n}_flat" &
 done
 wait
-echo "== all done $(date +%T)" >> "$R/status"
+all_done
