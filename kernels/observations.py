@@ -83,9 +83,10 @@ def launch_compute_fold_observations(
     )
 
 
-def global_obs_dim(n: int, k: int, theta_per_fold: int) -> int:
-    """Length of the global policy's observation row."""
-    return 12 + 6 * n + 2 * n * k + n * theta_per_fold
+def global_obs_dim(n: int, k: int, theta_per_fold: int, phase: bool = False) -> int:
+    """Length of the global policy's observation row: the kernel's columns, plus one with ``phase``
+    (ReachConfig.observe_phase, written by the env after them)."""
+    return 12 + 6 * n + 2 * n * k + n * theta_per_fold + int(phase)
 
 
 @wp.kernel

@@ -86,11 +86,12 @@ def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int
 
     if stage == "local":
         return fold_obs_dim(spec.k), spec.k
+    phase = bool(config.get("reach", {}).get("observe_phase", False))  # absent in runs saved before it existed
     if stage == "global":
         reuse = ReuseConfig.from_saved(config["reuse"])
         P = reuse.theta_per_fold(spec.k)
-        return global_obs_dim(spec.n, spec.k, P), reuse.steered_folds(spec.n) * P
-    return global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # flat and a3c act on every joint
+        return global_obs_dim(spec.n, spec.k, P, phase), reuse.steered_folds(spec.n) * P
+    return global_obs_dim(spec.n, spec.k, spec.k, phase), spec.dof  # flat and a3c act on every joint
 
 
 def _check_policy_sizes(policy, file: str, stage: str, spec: SnakeSpec, config: dict) -> None:

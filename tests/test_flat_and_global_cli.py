@@ -168,3 +168,57 @@ def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
 
     with pytest.raises(ConfigError, match="ReachConfig.replay_missed: got 0.5 for stage 'local'"):  # not silently ignored
         build_env("local", SnakeSpec(n=1), {"reach": ReachConfig(replay_missed=0.5).to_dict()}, 2, "cpu", 0)
+
+
+@pytest.mark.parametrize("stage", ["flat", "global"])
+def test_observe_phase_appends_the_elapsed_share_of_each_worlds_episode(tiny_local_dir, stage, tmp_path, capsys):
+    """ReachConfig.observe_phase: the n-fold envs' observation gains one last column, every world's elapsed steps
+    over its episode's, counted here step by step (0 after a reset, 1 in the final observation of a time-out); the
+    other columns are those of the same env without it. Refused on the one-fold stage, for a non-bool, and with the
+    fold-shared actor (which splits the row into folds); a run saved before the field loads without it."""
+    from modsnake_warp.envs import ReachConfig
+    from modsnake_warp.envs.stages import build_env
+    from modsnake_warp.policy_io import policy_io_sizes
+    from modsnake_warp.validate import ConfigError
+
+    task = ReachConfig(episode_s=0.1)  # 2 folds: 0.2 s = 10 control steps
+    local = load_policy_dir(tiny_local_dir, "cpu")
+
+    def make(phase):
+        t = dataclasses.replace(task, observe_phase=phase)
+        if stage == "flat":
+            return FlatEnv(SnakeSpec(), task=t, num_envs=3, seed=5)
+        return ReuseEnv(SnakeSpec(), local, task=t, reuse=ReuseConfig(decimation=2), num_envs=3, seed=5)
+
+    on, off = make(True), make(False)
+    assert on.obs_dim == off.obs_dim + 1
+    T = on.max_episode_length
+    assert T == (10 if stage == "flat" else 5)
+    rng = torch.Generator().manual_seed(1)
+    o = on.get_observations()["policy"]
+    assert torch.equal(o[:, -1], torch.zeros(3)) and torch.equal(o[:, :-1], off.get_observations()["policy"])
+    for t in range(1, 2 * T + 2):
+        a = torch.rand(3, on.num_actions, generator=rng) * 2 - 1
+        (o, _, done, _), (o_off, _, _, _) = on.step(a), off.step(a)
+        o, o_off = o["policy"], o_off["policy"]
+        assert torch.equal(o[:, :-1], o_off), t
+        assert_allclose(o[:, -1].numpy(), (t % T) / T, atol=1e-7, err_msg=str(t))
+        assert bool(done.all()) == (t % T == 0)
+        if t % T == 0:
+            assert_allclose(on.final_obs[:, -1].numpy(), 1.0)
+    assert policy_io_sizes(stage, SnakeSpec(), {"reach": on.cfg.to_dict(), "reuse": ReuseConfig().to_dict()})[0] \
+        == on.obs_dim
+    with pytest.raises(ConfigError, match="ReachConfig.observe_phase: got True for stage 'local'"):
+        build_env("local", SnakeSpec(n=1), {"reach": ReachConfig(observe_phase=True).to_dict()}, 2, "cpu", 0)
+    with pytest.raises(ConfigError, match="ReachConfig.observe_phase"):
+        ReachConfig(observe_phase=1)  # type: ignore[arg-type]
+    saved = ReachConfig().to_dict()
+    del saved["observe_phase"]
+    assert ReachConfig.from_saved(saved).observe_phase is False
+    if stage == "global":
+        assert main(["train", "global", "--local", tiny_local_dir, *TINY, "--set", "reach.observe_phase=true",
+                     "--set", "runner.actor.class_name=FoldSharedMLPModel",
+                     "--set", "runner.critic.class_name=FoldSharedMLPModel", "--out", str(tmp_path / "g")]) == 2
+        assert "--set reach.observe_phase: got True with runner.actor.class_name FoldSharedMLPModel" in \
+            capsys.readouterr().err
+        assert not (tmp_path / "g").exists()

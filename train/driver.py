@@ -125,6 +125,9 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         if steered and is_fold_shared(config):
             raise ConfigError(f"--set reuse.theta_folds: got {steered!r} with runner.actor.class_name "
                               "FoldSharedMLPModel, allowed: 0 (the fold-shared actor gives theta to every fold)")
+        if reach.observe_phase and is_fold_shared(config):
+            raise ConfigError("--set reach.observe_phase: got True with runner.actor.class_name FoldSharedMLPModel, "
+                              "allowed: False (the fold-shared actor splits the global row into folds)")
         if not local_pending:
             if local_dir is None:
                 raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
@@ -448,7 +451,7 @@ def train_a3c_stage(out: str, *, device: str = "cpu", overrides: dict | None = N
     run.check_fresh(resume=False, force=force)  # A3C has no --resume
     run.create()
 
-    obs_dim, act_dim = global_obs_dim(spec.n, spec.k, spec.k), spec.dof  # FlatEnv's sizes, without building one
+    obs_dim, act_dim = global_obs_dim(spec.n, spec.k, spec.k, reach.observe_phase), spec.dof  # FlatEnv's, unbuilt
     progress.say(f"{spec.n}x{spec.k} snake, {cfg.workers} workers x {cfg.worlds_per_worker} worlds, "
                  f"{cfg.total_env_steps} env steps; writing {out}")
     t0 = time.time()

@@ -35,7 +35,7 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         W, n, k, D = num_envs, spec.n, spec.k, spec.dof
         wd = self.sim.device
         self._per_fold = action_per_fold
-        self.obs_dim = global_obs_dim(n, k, action_per_fold)
+        self.obs_dim = global_obs_dim(n, k, action_per_fold, task.observe_phase)
         self._axes = wp.array([AXIS_CODE[spec.axis_of(j % k)] for j in range(D)], dtype=wp.int32, device=wd)
         self._policy_action = wp.zeros(W * n * action_per_fold, dtype=float, device=wd)
         self._prev_policy_action = wp.zeros_like(self._policy_action)
@@ -88,6 +88,12 @@ class SnakeReachBase(ReachEpisodes, VecEnv):
         self._observe_global()
         self.prev_dist[mask] = self.dist[mask]
         self.episode_length_buf[mask] = 0
+        self._observe_time()
+
+    def _observe_time(self) -> None:
+        # ReachConfig.observe_phase: the last column, every world's elapsed share of its episode (1 at its end)
+        if self.cfg.observe_phase:
+            torch.div(self.episode_length_buf, self.max_episode_length, out=self.obs[:, -1])
 
     def _on_reset(self, mask: torch.Tensor) -> None:
         """Hook for subclasses: per-world state to clear on reset."""

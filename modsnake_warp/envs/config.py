@@ -58,6 +58,10 @@ class ReachConfig:
     #                             missed episode (a new start pose; a ring buffer of the last num_envs misses, per
     #                             worker process), so the few goals a near-perfect start misses are seen often
     #                             enough to learn from. Measured on 2 folds: no gain (docs/lab/layer2.md §26) [-]
+    observe_phase: bool = False  # n-fold envs: the global observation ends with the episode's elapsed share t / T in
+    #                              [0, 1], so that the value of a fixed-horizon task (success judged at its end) and
+    #                              a theta window (ReuseConfig.theta_until) can be told apart in time (Pardo et al.
+    #                              2018, "Time Limits in Reinforcement Learning"). Every method of one n gets the same
 
     def __post_init__(self):
         self.validate()
@@ -82,6 +86,7 @@ class ReachConfig:
         v.non_negative("ReachConfig.base_motion", self.base_motion)
         v.positive("ReachConfig.base_motion_s", self.base_motion_s)
         v.in_range("ReachConfig.replay_missed", self.replay_missed, 0.0, 1.0)
+        v.boolean("ReachConfig.observe_phase", self.observe_phase)
         if self.base_motion > 0 and self.base_motion_s > self.episode_s:  # back at rest when the episode is judged
             raise v.ConfigError(f"ReachConfig.base_motion_s: got {self.base_motion_s!r}, allowed: <= episode_s "
                                 f"({self.episode_s:g}) while base_motion > 0")
@@ -113,11 +118,11 @@ class ReachConfig:
     @classmethod
     def from_saved(cls, d: dict) -> "ReachConfig":
         """The task a saved run trained on (its config.json's ``reach``): every field must be there, except the
-        moving base's, the per-fold episode time and the replayed misses, which runs saved before they existed
-        trained without (0)."""
+        moving base's, the per-fold episode time, the replayed misses and the phase observation, which runs saved
+        before they existed trained without (0, False)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReachConfig", {"base_motion": 0.0, "base_motion_s": 1.0,
                                                                      "episode_fold_scale": 0.0,
-                                                                     "replay_missed": 0.0}))
+                                                                     "replay_missed": 0.0, "observe_phase": False}))
 
 
 ANCHORS = tuple(a.name.lower() for a in Anchor)  # ReuseConfig.anchor's names of the kernel's Anchor codes

@@ -80,6 +80,9 @@ class ReachEpisodes:
     def _reset(self, mask: torch.Tensor) -> None:
         raise NotImplementedError
 
+    def _observe_time(self) -> None:
+        """Hook: observation columns that follow the episode counter (the n-fold envs' phase); none here."""
+
     def _alloc_episode_buffers(self, points: int = 1, point: int = 0) -> None:
         """The buffers every reach env holds, after ``self.sim`` and ``self.num_envs``: per world and reach point
         the distance, previous distance, reward and reward terms (Warp [W, points], the reward kernel's layout),
@@ -142,6 +145,7 @@ class ReachEpisodes:
         ``log["/diverged_worlds"]`` and :attr:`diverged_total`; its episode counts as a failure (final
         distance inf). Without this, one NaN world would poison the observation normaliser of all of them."""
         self.episode_length_buf += 1
+        self._observe_time()
         time_out = self.episode_length_buf >= self.max_episode_length
         diverged = self.diverged_worlds(reward)
         n_bad = int(diverged.sum())

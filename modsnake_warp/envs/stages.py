@@ -118,6 +118,9 @@ def build_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: 
     if reach.replay_missed > 0 and entry.fold_only:
         raise ConfigError(f"ReachConfig.replay_missed: got {reach.replay_missed} for stage {stage!r}, allowed: 0 (it "
                           "replays the n-fold envs' missed goals; the one-fold stage has near_goal_fraction)")
+    if reach.observe_phase and entry.fold_only:
+        raise ConfigError(f"ReachConfig.observe_phase: got True for stage {stage!r}, allowed: False (it extends the "
+                          "n-fold envs' global observation; the fold policy's observation is the one layer 2 reuses)")
     if held_out:
         reach = reach.held_out()
     return entry.build(entry.env, spec, reach, config, num_envs, device, seed, local)
