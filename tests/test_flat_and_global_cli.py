@@ -136,6 +136,25 @@ def test_a_run_saved_before_the_taper_evaluates_and_resumes_as_it_trained(global
                  "--set", "reuse.taper=0.0"]) == 0
 
 
+def test_a_run_saved_before_mixed_precision_resumes_as_it_trained(global_dir, tmp_path, capsys):
+    """runner.algorithm.use_mixed_precision joined the presets after runs were saved: such a run resumes (it trained
+    in float32, today's default), and a resume that turns it on is refused in one line naming the key."""
+    import shutil
+
+    old = str(tmp_path / "old")
+    shutil.copytree(global_dir, old)
+    path = os.path.join(old, "config.json")
+    config = json.load(open(path))
+    del config["preset"]["runner"]["algorithm"]["use_mixed_precision"]  # what every run wrote before it existed
+    json.dump(config, open(path, "w"))
+    local = os.path.join(old, "local")
+    capsys.readouterr()
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY,
+                 "--set", "runner.algorithm.use_mixed_precision=true"]) == 2
+    assert "runner.algorithm.use_mixed_precision=False" in capsys.readouterr().err
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY]) == 0
+
+
 def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
     """ReachConfig.replay_missed = 1: after a time-out in which every world missed (straight arm, zero actions),
     each world's new goal is one of the missed goals, in the mount and the world frame together; without it the

@@ -205,3 +205,40 @@ def test_actor_lr_keys_refuse_the_adaptive_schedule():
     assert runner["algorithm"]["schedule"] == "adaptive"
     with pytest.raises(ConfigError, match=r"preset.runner.critic_warmup: got 3 with .*'adaptive', allowed: 0"):
         check_runner(runner, num_envs=64)
+
+
+@pytest.mark.parametrize("mixed", [False, True])
+def test_mixed_precision_autocasts_the_update_and_only_the_update(mixed):
+    """runner.algorithm.use_mixed_precision (rsl-rl's): inside the PPO update the networks' linear layers compute in
+    bfloat16 (seen by a hook on the actor's and the critic's first layer); collection, the weights and Adam's state
+    stay float32. Off, nothing is bfloat16. A non-bool is refused in one line."""
+    from modsnake_warp.train.presets import check_runner
+    from modsnake_warp.validate import ConfigError
+
+    base = load_preset("local")["runner"]
+    tr = _trainer(algorithm={**base["algorithm"], "schedule": "fixed", "num_learning_epochs": 1,
+                             "num_mini_batches": 1, "use_mixed_precision": mixed})
+    seen = {"collect": set(), "update": set()}
+    phase = {"now": "collect"}
+    inner = tr.alg.update
+
+    def update(*a, **k):
+        phase["now"] = "update"
+        try:
+            return inner(*a, **k)
+        finally:
+            phase["now"] = "collect"
+
+    tr.alg.update = update
+    for model in (tr.alg.actor, tr.alg.critic):
+        first = next(m for m in model.modules() if isinstance(m, torch.nn.Linear))
+        first.register_forward_hook(lambda _m, _i, out: seen[phase["now"]].add(out.dtype))
+    tr.learn(1)
+    assert seen["collect"] == {torch.float32}
+    assert seen["update"] == ({torch.bfloat16} if mixed else {torch.float32})
+    assert all(p.dtype == torch.float32 for p in tr.alg.actor.parameters())
+    assert all(s.dtype == torch.float32 for st in tr.alg.optimizer.state.values() for s in st.values()
+               if torch.is_tensor(s) and s.is_floating_point())
+    bad = {**base, "algorithm": {**base["algorithm"], "use_mixed_precision": "yes"}}
+    with pytest.raises(ConfigError, match=r"preset.runner.algorithm.use_mixed_precision: got 'yes'"):
+        check_runner(bad, num_envs=64)

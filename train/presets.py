@@ -142,5 +142,6 @@ def check_runner(runner: dict, num_envs: int, where: str = "preset.runner") -> N
             if runner.get(key, off) != off:
                 raise ConfigError(f"{where}.{key}: got {runner[key]!r} with {at}.schedule 'adaptive', allowed: "
                                   f"{off} (or schedule 'fixed')")
+    boolean(f"{at}.use_mixed_precision", a.get("use_mixed_precision", False))  # absent in runs saved before it
     int_in_range(f"{at}.num_learning_epochs", a["num_learning_epochs"], 1, 1000)
     int_in_range(f"{at}.num_mini_batches", a["num_mini_batches"], 1, num_envs * runner["num_steps_per_env"])

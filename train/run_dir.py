@@ -21,6 +21,9 @@ LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
 #: threads (none of them changes what the policy learns; the validation history records when each evaluation
 #: ran).
 RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads")
+#: Preset keys added after runs were saved, with the value those runs trained with: a resume of such a run compares
+#: against it instead of "(absent)".
+RESUME_DEFAULTS = {"runner.algorithm.use_mixed_precision": False}
 
 
 def selection_score(entry: dict) -> float:
@@ -61,7 +64,7 @@ class RunDir:
                               f"{saved.get('stage')}' to continue it (or a new --out for a {stage!r} run)")
         if "reuse" in preset and "reuse" in saved.get("preset", {}):
             self._check_same_reuse(saved, preset["reuse"])
-        before = _flat(saved.get("preset", {}))
+        before = {**RESUME_DEFAULTS, **_flat(saved.get("preset", {}))}
         after = _flat(preset)
         for key in sorted(set(before) | set(after)):
             if key in RESUME_FREE or key.startswith("reuse."):

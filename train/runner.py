@@ -16,6 +16,10 @@ PPO_ALGORITHM = {
     "clip_param": 0.2,
     "value_loss_coef": 1.0,
     "max_grad_norm": 1.0,
+    # rsl-rl's own: the update's forward passes and losses under torch.autocast to bfloat16 (weights, Adam and the
+    # rollouts stay float32); fast only where the device computes bfloat16 natively (a GPU; a CPU with AVX512-BF16
+    # or AMX)
+    "use_mixed_precision": False,
 }
 
 
