@@ -81,12 +81,12 @@ def read_object(path: str, what: str) -> dict:
 
 def policy_io_sizes(stage: str, spec: SnakeSpec, config: dict) -> tuple[int, int]:
     """(observation size, action size) of a ``stage`` policy on ``spec`` (a global one's from its ``reuse``)."""
-    from .envs.config import ReuseConfig
+    from .envs.config import ReachConfig, ReuseConfig
     from .kernels.observations import fold_obs_dim, global_obs_dim
 
     if stage == "local":
         return fold_obs_dim(spec.k), spec.k
-    phase = bool(config.get("reach", {}).get("observe_phase", False))  # absent in runs saved before it existed
+    phase = ReachConfig.from_saved(config["reach"]).observe_phase  # from_saved: False in runs saved before it existed
     if stage == "global":
         reuse = ReuseConfig.from_saved(config["reuse"])
         P = reuse.theta_per_fold(spec.k)
