@@ -22,7 +22,8 @@ R=$(cd "$R" && pwd); LOCAL=$(cd "$LOCAL" && pwd)
 export PYTHONUNBUFFERED=1 MODSNAKE_QUIET=1
 cd /tmp  # an installed package, not the checkout's folder, is imported
 M="$PY -m modsnake_warp.cli"
-SHARED="--set runner.actor.class_name=FoldSharedMLPModel --set runner.critic.class_name=FoldSharedMLPModel"
+SHARED="--set runner.actor.class_name=FoldSharedMLPModel --set runner.critic.class_name=FoldSharedMLPModel
+  --set reuse.theta_last_from=0"  # theta on every fold, on any n
 train() {  # train NAME N ITERATIONS EXTRA...: layer 2 on N folds into $R/NAME unless it finished
   local name=$1 n=$2 it=$3; shift 3
   [ -f "$R/$name/metrics.json" ] && return

@@ -66,10 +66,12 @@ def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
     # Env steps are simulator control steps: worlds x steps per env x decimation per iteration (the global preset:
     # 4 steps of 50 control steps).
     assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 4 * 50 and m["local_env_steps"] == 2 * 16 * 24
-    # The run trained with today's defaults (the taper among them; the global preset's detour theta: every fold,
-    # held 50 control steps, the first 3/4 of the episode) and says so in full in its config.json.
+    # The run trained with today's defaults (the taper among them; the global preset's detour theta: every fold
+    # below 4 folds, the last from 4 on, held 50 control steps, the first 3/4 of the episode) and says so in full in
+    # its config.json.
     saved = json.load(open(os.path.join(global_dir, "config.json")))["reuse"]
-    assert saved == {**ReuseConfig().to_dict(), "theta_folds": 0, "decimation": 50, "theta_until": 0.75}
+    assert saved == {**ReuseConfig().to_dict(), "theta_folds": 0, "theta_last_from": 4, "decimation": 50,
+                     "theta_until": 0.75}
     capsys.readouterr()
     assert main(["eval", "--policy", global_dir, "--episodes", "6", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
@@ -237,7 +239,8 @@ def test_observe_phase_appends_the_elapsed_share_of_each_worlds_episode(tiny_loc
     if stage == "global":
         assert main(["train", "global", "--local", tiny_local_dir, *TINY, "--set", "reach.observe_phase=true",
                      "--set", "runner.actor.class_name=FoldSharedMLPModel",
-                     "--set", "runner.critic.class_name=FoldSharedMLPModel", "--out", str(tmp_path / "g")]) == 2
+                     "--set", "runner.critic.class_name=FoldSharedMLPModel", "--set", "reuse.theta_last_from=0",
+                     "--out", str(tmp_path / "g")]) == 2
         assert "--set reach.observe_phase: got True with runner.actor.class_name FoldSharedMLPModel" in \
             capsys.readouterr().err
         assert not (tmp_path / "g").exists()

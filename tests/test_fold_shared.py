@@ -19,7 +19,7 @@ from modsnake_warp.train.fold_shared import FoldSharedMLPModel, fold_feature_dim
 
 TINY = ["--num-envs", "8", "--iterations", "2", "--set", "eval_every=0", "--set", "eval_episodes=8"]
 SHARED = ["--set", "runner.actor.class_name=FoldSharedMLPModel", "--set", "runner.critic.class_name=FoldSharedMLPModel",
-          "--set", "reuse.theta_folds=0"]
+          "--set", "reuse.theta_folds=0", "--set", "reuse.theta_last_from=0"]
 
 
 def rows_reference(x: np.ndarray, n: int, k: int, P: int) -> np.ndarray:
@@ -120,6 +120,10 @@ def test_only_layer_2_may_name_it(tmp_path, capsys):
     assert main(["train", "global", "--out", str(tmp_path / "g"), "--local", str(tmp_path), *SHARED[:4],
                  "--set", "reuse.theta_folds=1"]) == 2
     assert ("--set reuse.theta_folds: got 1 with runner.actor.class_name FoldSharedMLPModel, allowed: 0"
+            in capsys.readouterr().err)
+    # nor from n folds on (the layer-2 preset's 4): a fold-shared policy file runs on any n
+    assert main(["train", "global", "--out", str(tmp_path / "g"), "--local", str(tmp_path), *SHARED[:4]]) == 2
+    assert ("--set reuse.theta_last_from: got 4 with runner.actor.class_name FoldSharedMLPModel, allowed: 0"
             in capsys.readouterr().err)
 
 

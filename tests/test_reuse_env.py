@@ -351,6 +351,27 @@ def test_theta_folds_steers_only_the_last_folds(tiny_local_dir):
         ReuseEnv(spec, local, reuse=ReuseConfig(theta_folds=4), num_envs=2)
 
 
+def test_theta_last_from_steers_the_last_fold_from_that_many_folds_on(tiny_local_dir):
+    """theta_last_from = 3: on 3 folds theta is the last fold's P numbers and drives the snake exactly as
+    theta_folds = 1; on 2 folds it is every fold's; an explicit theta_folds wins."""
+    local = load_policy_dir(tiny_local_dir)
+    auto3 = ReuseEnv(SnakeSpec(n=3), local, reuse=ReuseConfig(theta_last_from=3), num_envs=4, seed=3)
+    last3 = ReuseEnv(SnakeSpec(n=3), local, reuse=ReuseConfig(theta_folds=1), num_envs=4, seed=3)
+    auto2 = ReuseEnv(SnakeSpec(n=2), local, reuse=ReuseConfig(theta_last_from=3), num_envs=4, seed=3)
+    P = last3.num_actions
+    assert auto3.num_actions == P and auto2.num_actions == 2 * P
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(4):
+        a = torch.rand(4, P, generator=gen) * 2 - 1
+        obs_a, rew_a, _, _ = auto3.step(a)
+        obs_l, rew_l, _, _ = last3.step(a)
+        assert torch.equal(obs_a["policy"], obs_l["policy"]) and torch.equal(rew_a, rew_l)
+    assert ReuseConfig(theta_folds=2, theta_last_from=3).steered_folds(3) == 2
+    assert ReuseConfig(theta_last_from=4).steered_folds(3) == 3 and ReuseConfig().steered_folds(8) == 8
+    with pytest.raises(ConfigError, match=r"ReuseConfig.theta_last_from: got -1, allowed: an integer in \[0, 1000\]"):
+        ReuseConfig(theta_last_from=-1)
+
+
 def test_theta_until_lets_theta_act_only_at_the_start_of_each_episode(tiny_local_dir):
     """theta_until = 3/16 of a 16-step episode: a theta held through the episode drives the snake exactly as the same
     theta for the first 3 control steps of each world's own episode and zero after, stepped by an env without the

@@ -14,12 +14,12 @@ set -u
 R=${R:-/tmp/dt}
 DEV=${DEV:-cuda:0}
 W=${W:-1024}; IT=${IT:-60}; EPISODES=${EPISODES:-1000}
-FOLDS=${FOLDS:-2 3 4 6 8}; SEEDS=${SEEDS:-0 1 2}; LFOLDS=${LFOLDS-4 6 8}
+FOLDS=${FOLDS-2 3 4 6 8}; SEEDS=${SEEDS:-0 1 2}; LFOLDS=${LFOLDS-4 6 8}  # FOLDS= (empty): the variant alone
 VSET=${VSET:---set runner.algorithm.learning_rate=0.0001}; VTAG=${VTAG:-lr1e-4}; VSEEDS=${VSEEDS:-0}
 PIPE=${PIPE:-$REPO/runs/sv/s0_stack}
 [ -f "$PIPE/policy.pt" ] || { echo "detour.sh: PIPE: no policy.pt in $PIPE" >&2; exit 2; }
 campaign_dir PIPE
-DETOUR="--set reuse.theta_folds=0 --set reuse.theta_until=0.75 --set reuse.decimation=50
+DETOUR="--set reuse.theta_folds=0 --set reuse.theta_last_from=0 --set reuse.theta_until=0.75 --set reuse.decimation=50
   --set runner.num_steps_per_env=4 --set runner.actor.distribution_cfg.init_std=0.3"
 g() {  # g NAME N SEED FLAGS...: one detour layer 2
   local name=$1 n=$2 seed=$3; shift 3

@@ -162,7 +162,12 @@ class ReuseConfig:
     decimation: int = 1  # control steps per global action; measured on the servo snake (validation, H200, 4096
     #                      worlds, 100 iterations of 3x6): 70 % at 1 against 45 % at 5, 98 % / 93 % on 2x6 [-]
     theta_folds: int = 0  # theta drives only the last this many folds, the ones below it hold theta = 0 (their
-    #                       anchor's sub-goal); 0 = every fold. The policy's action is theta_folds * P wide [-]
+    #                       anchor's sub-goal); 0 = every fold, or the last one from theta_last_from folds on. The
+    #                       policy's action is (steered folds) * P wide [-]
+    theta_last_from: int = 0  # with theta_folds 0: on snakes of this many folds or more theta drives the last fold
+    #                           only, on shorter ones every fold; 0 = every fold on any n. The layer-2 preset sets 4
+    #                           (validation, over the pipeline's fold: every fold best on 2 and 3 folds, the last
+    #                           fold on 6 and 8; docs/lab/layer2.md §29-30) [-]
     theta_until: float = 1.0  # theta acts during this share of an episode's control steps only, the anchors alone
     #                           after it (a detour, then the plan: benchmarks/theta_oracle.py); 1 = the whole
     #                           episode [-]
@@ -183,6 +188,7 @@ class ReuseConfig:
         v.int_in_range("ReuseConfig.plan_every", self.plan_every, 0, 3000)
         v.int_in_range("ReuseConfig.plan_iterations", self.plan_iterations, 1, 1000)
         v.int_in_range("ReuseConfig.theta_folds", self.theta_folds, 0, 1000)
+        v.int_in_range("ReuseConfig.theta_last_from", self.theta_last_from, 0, 1000)
         v.positive("ReuseConfig.theta_until", self.theta_until)
         v.at_most("ReuseConfig.theta_until", self.theta_until, 1.0)
         v.non_negative("ReuseConfig.w_local", self.w_local)
@@ -213,10 +219,13 @@ class ReuseConfig:
         return Anchor[self.anchor.upper()]
 
     def steered_folds(self, n: int) -> int:
-        """How many of an n-fold snake's folds theta drives (the last ones); ConfigError past n."""
+        """How many of an n-fold snake's folds theta drives (the last ones): theta_folds, else 1 from
+        theta_last_from folds on, else n; ConfigError past n."""
         if self.theta_folds > n:
             raise v.ConfigError(f"ReuseConfig.theta_folds: got {self.theta_folds} on {n} folds, allowed: 0..{n}")
-        return self.theta_folds or n
+        if self.theta_folds:
+            return self.theta_folds
+        return 1 if 0 < self.theta_last_from <= n else n
 
     def theta_per_fold(self, k: int) -> int:
         """Numbers of theta per fold: 3 (sub-goal) + 1 (gain) + k (residual), as enabled."""
@@ -234,8 +243,9 @@ class ReuseConfig:
     def from_saved(cls, d: dict) -> "ReuseConfig":
         """The config a saved run trained with (its config.json's ``reuse``, written in full by every run): every
         field must be there, except those runs saved before they existed did without: ``taper`` (they ran with
-        taper 0, not today's default) and the plan's settings (they had no planning anchor)."""
+        taper 0, not today's default), the plan's settings (they had no planning anchor) and where theta acts (every
+        fold, the whole episode)."""
         return cls.from_dict(v.saved_fields(cls, d, "ReuseConfig", {"taper": 0.0, "plan_every": 1,
                                                                      "plan_iterations": 5, "plan_chord": 0.0,
                                                                      "plan_chord_gain": 1.0, "theta_folds": 0,
-                                                                     "theta_until": 1.0}))
+                                                                     "theta_last_from": 0, "theta_until": 1.0}))
