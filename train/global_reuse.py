@@ -34,10 +34,10 @@ PRESET = {
     # earlier default's (theta on the last fold every control step) best 97.8 %). Where training does not beat
     # theta = 0 on validation keep_best returns theta = 0 (4 folds). Which folds (validation, the kept iterate, over
     # the pipeline's fold): 2 folds every fold 98.5-99.4 % (seeds 0-2) against the last fold's 98.4 % (seed 0);
-    # 3 folds 98.7-99.1 % (seeds 0-2) against 98.4-98.6 % (seeds 0-1); 6 folds the last fold 99.8 / 99.8 % (seeds
-    # 0-1) against every fold's 96.8 / 96.6 %, 8 folds 93.6 % against 90.6 % (seed 0; every fold's 18 theta numbers
-    # search 6x wider than the 3 the misses need: the 6-fold oracle, §29); 4 folds keep theta = 0 either way (the
-    # last fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %).
+    # 3 folds 98.7-99.1 % against 98.3-98.6 % (seeds 0-2); 6 folds the last fold 99.8 / 99.8 % (seeds
+    # 0-1) against every fold's 96.8 / 96.6 %, 8 folds 93.6 / 96.4 % (seeds 0-1) against 90.6 % (seed 0; every
+    # fold's 18 theta numbers search 6x wider than the 3 the misses need: the 6-fold oracle, §29); 4 folds keep
+    # theta = 0 either way (the last fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %).
     "reuse": {"theta_folds": 0, "theta_last_from": 4, "decimation": 50, "theta_until": 0.75},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
         num_steps_per_env=4,  # global steps (each = reuse.decimation control steps): one 2-fold episode per iteration
