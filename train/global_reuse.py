@@ -26,17 +26,17 @@ PRESET = {
     "spec": {},  # SnakeSpec overrides: n folds (default 2); the fold geometry must match the local policy's
     "reach": {},  # ReachConfig of the global task (episode, success threshold, reward weights)
     # ReuseConfig: theta mode, anchor, scales, decimation, local-terms weight. A theta that detours (docs/lab/layer2.md
-    # §27-30): on every fold of 2 and 3 folds, on the last fold only from 4 folds on (theta_last_from 4), held 1 s (decimation 50 control steps: an episode must be a whole
-    # number of holds), acting in the first 3/4 of each episode, the plan alone in the last quarter. The misses of
-    # theta = 0 are stuck approaches that a detour, then the plan, unsticks (benchmarks/theta_oracle.py, 2 folds,
-    # validation goals: 27 of 27; a steady offset on both folds none). Chosen on validation (2 folds over the
-    # pipeline's seed-0 fold, three layer-2 seeds: kept iterates 98.5-99.4 % against theta = 0's 97.3 % and the
-    # earlier default's (theta on the last fold every control step) best 97.8 %). Where training does not beat
-    # theta = 0 on validation keep_best returns theta = 0 (4 folds). Which folds (validation, the kept iterate, over
-    # the pipeline's fold): 2 folds every fold 98.5-99.4 % (seeds 0-2) against the last fold's 98.4 % (seed 0);
-    # 3 folds 98.7-99.1 % against 98.3-98.6 % (seeds 0-2); 6 folds the last fold 99.8 / 99.8 % (seeds
-    # 0-1) against every fold's 96.8 / 96.6 %, 8 folds 93.6 / 96.4 % (seeds 0-1) against 90.6 % (seed 0; every
-    # fold's 18 theta numbers search 6x wider than the 3 the misses need: the 6-fold oracle, §29); 4 folds keep
+    # §27-30): on every fold of 2 and 3 folds, on the last fold only from 4 folds on (theta_last_from 4), held 1 s
+    # (decimation 50 control steps: an episode must be a whole number of holds), acting in the first 3/4 of each
+    # episode, the plan alone in the last quarter. The misses of theta = 0 are stuck approaches that a detour, then the
+    # plan, unsticks (benchmarks/theta_oracle.py, 2 folds, validation goals: 27 of 27; a steady offset on both folds
+    # none). Chosen on validation (2 folds over the pipeline's seed-0 fold, three layer-2 seeds: kept iterates 98.5-99.4
+    # % against theta = 0's 97.3 % and the earlier default's (theta on the last fold every control step) best 97.8 %).
+    # Where training does not beat theta = 0 on validation keep_best returns theta = 0 (4 folds). Which folds
+    # (validation, the kept iterate, over the pipeline's fold): 2 folds every fold 98.5-99.4 % (seeds 0-2) against the
+    # last fold's 98.4 % (seed 0); 3 folds 98.7-99.1 % against 98.3-98.6 % (seeds 0-2); 6 folds the last fold 99.8 /
+    # 99.8 % (seeds 0-1) against every fold's 96.8 / 96.6 %, 8 folds 93.6 / 96.4 % (seeds 0-1) against 90.6 % (seed 0;
+    # every fold's 18 theta numbers search 6x wider than the 3 the misses need: the 6-fold oracle, §29); 4 folds keep
     # theta = 0 either way (the last fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %).
     "reuse": {"theta_folds": 0, "theta_last_from": 4, "decimation": 50, "theta_until": 0.75},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
