@@ -121,19 +121,18 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     if entry.needs_local:
         from .fold_shared import is_fold_shared
 
-        if is_fold_shared(config):  # it gives theta to every fold
-            reuse = preset["reuse"]  # resolve_preset wrote the whole ReuseConfig
-            if reuse["theta_folds"]:
-                raise ConfigError(f"--set reuse.theta_folds: got {reuse['theta_folds']!r} with "
-                                  "runner.actor.class_name FoldSharedMLPModel, allowed: 0 (the fold-shared actor "
-                                  "gives theta to every fold)")
-            if reuse["theta_last_from"]:  # on any n: its policy file runs on other n (eval --set spec.n=N)
-                raise ConfigError(f"--set reuse.theta_last_from: got {reuse['theta_last_from']!r} with "
-                                  "runner.actor.class_name FoldSharedMLPModel, allowed: 0 (the fold-shared actor "
-                                  "gives theta to every fold, on any n)")
-        if reach.observe_phase and is_fold_shared(config):
-            raise ConfigError("--set reach.observe_phase: got True with runner.actor.class_name FoldSharedMLPModel, "
-                              "allowed: False (the fold-shared actor splits the global row into folds)")
+        if is_fold_shared(config):
+            # It gives theta to every fold, on any n (its policy file runs on other n: eval --set spec.n=N), so
+            # neither key may narrow theta; resolve_preset wrote the whole ReuseConfig.
+            for key in ("theta_folds", "theta_last_from"):
+                if preset["reuse"][key]:
+                    raise ConfigError(f"--set reuse.{key}: got {preset['reuse'][key]!r} with runner.actor.class_name "
+                                      "FoldSharedMLPModel, allowed: 0 (the fold-shared actor gives theta to every "
+                                      "fold, on any n)")
+            if reach.observe_phase:
+                raise ConfigError("--set reach.observe_phase: got True with runner.actor.class_name "
+                                  "FoldSharedMLPModel, allowed: False (the fold-shared actor splits the global row "
+                                  "into folds)")
         if not local_pending:
             if local_dir is None:
                 raise ConfigError("--local: missing, allowed: a directory written by 'modsnake train local'")
