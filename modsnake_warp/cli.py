@@ -121,7 +121,7 @@ def cmd_compare(args) -> int:
         for flag, value in (("--budget", args.budget), ("--eval-every", args.eval_every),
                             ("--eval-episodes", args.eval_episodes), ("--folds", args.folds),
                             ("--local-iterations", args.local_iterations), ("--local", args.local),
-                            ("--num-envs", args.num_envs)):
+                            ("--num-envs", args.num_envs), ("--layer2-envs", args.layer2_envs)):
             if value is not None:
                 raise ConfigError(f"{flag}: not with --report-only, allowed: --methods / --seeds to pick runs "
                                   "(the runs in --out say their own settings)")
@@ -131,7 +131,7 @@ def cmd_compare(args) -> int:
     cfg = config_from_flags(args.quick, budget=args.budget, eval_every=args.eval_every,
                             eval_episodes=args.eval_episodes, seeds=args.seeds, methods=args.methods,
                             local_iterations=args.local_iterations, folds=args.folds, local_dir=args.local,
-                            num_envs=args.num_envs)
+                            num_envs=args.num_envs, layer2_envs=args.layer2_envs)
     if args.only:  # one run of a parallel comparison (a child process)
         method, seed = parse_only(args.only)
         run_one(args.out, cfg, method, seed, device, say)
@@ -266,6 +266,9 @@ def _add_compare_command(sub) -> None:
     cp.add_argument("--num-envs", type=positive_int("--num-envs"), default=None,
                     help="worlds of every PPO method (default: each preset's, 1024, or 16 with --quick; 4096 suits a GPU); "
                          "A3C keeps its own")
+    cp.add_argument("--layer2-envs", type=positive_int("--layer2-envs"), default=None,
+                    help="worlds of reuse's layer 2 alone (default: --num-envs's); a layer-2 update costs 200 control "
+                         "steps per world, so fewer worlds buy more updates of one budget")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")

@@ -79,6 +79,9 @@ class CompareConfig:
     folds: int = 2  # folds n of the snake every method trains on (DOF = n * k) [-]
     local_dir: str | None = None  # reuse_pretrained: the trained layer-1 policy directory it reuses
     num_envs: int | None = None  # worlds of every PPO method's runner (None: each preset's; a GPU takes 4096) [-]
+    # worlds of reuse's layer 2 alone (None: num_envs). A layer-2 iteration is num_steps_per_env x decimation
+    # control steps per world (200), so at 4096 worlds 0.8M env steps buy one update; the preset's 1024 buys four.
+    layer2_envs: int | None = None  # [-]
 
     def __post_init__(self):
         from .. import validate as v
@@ -88,10 +91,15 @@ class CompareConfig:
         v.int_at_least("--eval-every", self.eval_every, 1)
         v.int_at_least("--eval-episodes", self.eval_episodes, 1)
         v.int_at_least("--folds", self.folds, 1)
-        if self.num_envs is not None:
-            from ..train.presets import MAX_WORLDS
+        from ..train.presets import MAX_WORLDS
 
-            v.int_in_range("--num-envs", self.num_envs, 1, MAX_WORLDS)
+        for flag, worlds in (("--num-envs", self.num_envs), ("--layer2-envs", self.layer2_envs)):
+            if worlds is not None:
+                v.int_in_range(flag, worlds, 1, MAX_WORLDS)
+        if self.layer2_envs is not None:
+            if not any(split_method(m)[0] in ("reuse", "reuse_pretrained") for m in self.methods):
+                raise ConfigError(f"--layer2-envs: got {self.layer2_envs} but --methods {list(self.methods)} has no "
+                                  "reuse method, allowed: --layer2-envs only with reuse, reuse:N or reuse_pretrained")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
         for seed in self.seeds:  # a3c runs seed each worker at seed * 1000 + r (train/a3c.py)
@@ -191,3 +199,8 @@ def _local_overrides(cfg: CompareConfig) -> dict:
 def _ppo_overrides(cfg: CompareConfig) -> dict:
     """Preset overrides of the n-fold PPO stages (layer 2, flat PPO): layer 1's and the snake's folds."""
     return {**_local_overrides(cfg), **_spec_overrides(cfg)}
+
+
+def _layer2_overrides(cfg: CompareConfig) -> dict:
+    """Layer 2's preset overrides: the n-fold PPO stages', with ``--layer2-envs`` worlds when given."""
+    return {**_ppo_overrides(cfg), **({"num_envs": cfg.layer2_envs} if cfg.layer2_envs is not None else {})}

@@ -12,6 +12,7 @@ from ..validate import ConfigError
 from .config import (
     QUICK_A3C,
     CompareConfig,
+    _layer2_overrides,
     _local_overrides,
     _ppo_overrides,
     _spec_overrides,
@@ -26,7 +27,7 @@ def _global_preset(cfg: CompareConfig, seed: int):
     from ..envs import ReuseConfig
     from ..train.driver import resolve_preset
 
-    overrides = _ppo_overrides(cfg)
+    overrides = _layer2_overrides(cfg)
     preset = resolve_preset("global", overrides, seed)
     per_it = (preset["num_envs"] * preset["runner"]["num_steps_per_env"]
               * ReuseConfig.from_dict(preset["reuse"]).decimation)
@@ -40,7 +41,9 @@ def _layer2_settings(cfg: CompareConfig) -> dict:
 
     _, preset, _ = _global_preset(cfg, 0)
     actor = preset["runner"]["actor"]
-    return {"reuse": ReuseConfig.from_dict(preset["reuse"]).to_dict(), "hidden_dims": list(actor["hidden_dims"])}
+    # num_envs only when --layer2-envs set it apart: runs from before the flag (and without it) keep matching
+    return {"reuse": ReuseConfig.from_dict(preset["reuse"]).to_dict(), "hidden_dims": list(actor["hidden_dims"]),
+            **({"num_envs": preset["num_envs"]} if cfg.layer2_envs is not None else {})}
 
 
 def _layer1_settings(cfg: CompareConfig) -> dict:
