@@ -6,6 +6,8 @@
 # Run in the background:  setsid nohup bash benchmarks/gpu/steps_to_90.sh > /tmp/s90.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/s90` (it packs the results so far into $OUT).
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md).
+# L2W: worlds of reuse's layer 2 alone (`compare --layer2-envs`; empty: $W). FLAT_FOLDS: the n that flat PPO runs on
+# (default $FOLDS; empty: none, e.g. when the flat runs of an earlier campaign with the same settings stand).
 # A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 L1=2 BR=8000 BF=8000 ER=2000 EF=2000 QUICK=--quick
 set -u
 . "$(dirname "$0")/common.sh"
@@ -14,7 +16,7 @@ DEV=${DEV:-cuda:0}
 W=${W:-4096}; FOLDS=${FOLDS:-4 6 8}; SEEDS=${SEEDS:-0 1 2}
 # 60 layer-1 iterations of 4096 worlds = 5.9M steps (benchmarks/gpu/compare.sh: 98.4 % validation there)
 L1=${L1:-60}; BR=${BR:-10000000}; BF=${BF:-30000000}; ER=${ER:-1000000}; EF=${EF:-2000000}
-QUICK=${QUICK:-}
+QUICK=${QUICK:-}; L2W=${L2W:-}; FLAT_FOLDS=${FLAT_FOLDS-$FOLDS}
 campaign_dir
 nseeds=$(echo $SEEDS | wc -w)
 # every CUDA module the runs share, compiled once before they start side by side
@@ -23,7 +25,9 @@ job warm $M compare --quick --device "$DEV" --methods reuse flat --out "$R/warm"
 for n in $FOLDS; do
   # shellcheck disable=SC2086
   job "reuse_n$n" $M compare --folds "$n" --methods "reuse:$L1" --budget "$BR" --eval-every "$ER" --seeds $SEEDS \
-    --jobs "$nseeds" --device "$DEV" --num-envs "$W" $QUICK --out "$R/n${n}_reuse" &
+    --jobs "$nseeds" --device "$DEV" --num-envs "$W" ${L2W:+--layer2-envs "$L2W"} $QUICK --out "$R/n${n}_reuse" &
+done
+for n in $FLAT_FOLDS; do
   # shellcheck disable=SC2086
   job "flat_n$n" $M compare --folds "$n" --methods flat --budget "$BF" --eval-every "$EF" --seeds $SEEDS \
     --jobs "$nseeds" --device "$DEV" --num-envs "$W" $QUICK --out "$R/n${n}_flat" &
