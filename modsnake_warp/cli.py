@@ -10,7 +10,7 @@ import sys
 from .bench.cli import add_bench_command
 from .envs.stages import STAGES
 from .render import add_render_command
-from .runtime import parse_sets, positive_int, seed_int, setup_runtime, step_count
+from .runtime import int_in, parse_sets, positive_int, seed_int, setup_runtime, step_count
 from .usd.cli import add_usd_commands
 from .validate import MAX_SEED, ConfigError
 
@@ -121,7 +121,8 @@ def cmd_compare(args) -> int:
         for flag, value in (("--budget", args.budget), ("--eval-every", args.eval_every),
                             ("--eval-episodes", args.eval_episodes), ("--folds", args.folds),
                             ("--local-iterations", args.local_iterations), ("--local", args.local),
-                            ("--num-envs", args.num_envs), ("--layer2-envs", args.layer2_envs)):
+                            ("--num-envs", args.num_envs), ("--layer2-envs", args.layer2_envs),
+                            ("--stack-validation", args.stack_validation)):
             if value is not None:
                 raise ConfigError(f"{flag}: not with --report-only, allowed: --methods / --seeds to pick runs "
                                   "(the runs in --out say their own settings)")
@@ -131,7 +132,8 @@ def cmd_compare(args) -> int:
     cfg = config_from_flags(args.quick, budget=args.budget, eval_every=args.eval_every,
                             eval_episodes=args.eval_episodes, seeds=args.seeds, methods=args.methods,
                             local_iterations=args.local_iterations, folds=args.folds, local_dir=args.local,
-                            num_envs=args.num_envs, layer2_envs=args.layer2_envs)
+                            num_envs=args.num_envs, layer2_envs=args.layer2_envs,
+                            stack_validation=args.stack_validation)
     if args.only:  # one run of a parallel comparison (a child process)
         method, seed = parse_only(args.only)
         run_one(args.out, cfg, method, seed, device, say)
@@ -269,6 +271,9 @@ def _add_compare_command(sub) -> None:
     cp.add_argument("--layer2-envs", type=positive_int("--layer2-envs"), default=None,
                     help="worlds of reuse's layer 2 alone (default: --num-envs's); a layer-2 update costs 200 control "
                          "steps per world, so fewer worlds buy more updates of one budget")
+    cp.add_argument("--stack-validation", type=int_in("--stack-validation", 0, 16), default=None, metavar="FOLDS",
+                    help="reuse's layer 1 keeps the iterate whose FOLDS-fold stack at theta = 0 does best on "
+                         "validation goals (default: the local preset's 2; 0: the fold alone)")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")

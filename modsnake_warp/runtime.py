@@ -103,6 +103,11 @@ def positive_int(flag: str) -> Callable[[str], int]:
     return _int_type(1, None)
 
 
+def int_in(flag: str, low: int, high: int) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer in [``low``, ``high``]."""
+    return _int_type(low, high)
+
+
 def seed_int(flag: str, high: int = MAX_SEED) -> Callable[[str], int]:
     """An argparse ``type`` for a seed: an integer in [0, ``high``] (what torch and Warp's 32-bit streams take)."""
     return _int_type(0, high)

@@ -355,23 +355,27 @@ def test_num_envs_sets_every_ppo_method_and_keys_the_finished_runs(tmp_path, cap
     assert "--num-envs: got 2000000" in capsys.readouterr().err
 
 
-def test_layer2_envs_sets_layer_2_alone_and_keys_the_finished_runs(tmp_path, capsys):
+def test_layer2_envs_and_stack_validation_set_their_layer_alone_and_key_the_finished_runs(tmp_path, capsys):
     """--layer2-envs M beside --num-envs N: layer 1 trains N worlds, layer 2 M (saved presets), so layer 2's updates
-    are of M x 4 global steps x 50 control steps and the run ends at the last one that fits the budget; the run is
-    read back under the same M only."""
+    are of M x 4 global steps x 50 control steps and the run ends at the last one that fits the budget.
+    --stack-validation F: layer 1 picks its fold by the F-fold stack. The run is read back under the same M, F only."""
     out = str(tmp_path / "cmp")
     assert main(["compare", "--quick", "--methods", "reuse:1", "--num-envs", "8", "--layer2-envs", "4",
-                 "--out", out]) == 0
+                 "--stack-validation", "3", "--out", out]) == 0
     run = os.path.join(out, "reuse_l1_1", "seed0")
-    assert json.load(open(os.path.join(run, "local", "config.json")))["preset"]["num_envs"] == 8
+    local = json.load(open(os.path.join(run, "local", "config.json")))["preset"]
+    assert local["num_envs"] == 8 and local["stack_validation"] == 3
+    assert json.load(open(os.path.join(run, "local", "metrics.json")))["selected_by"] == "stack_validation (3 folds)"
     assert json.load(open(os.path.join(run, "global", "config.json")))["preset"]["num_envs"] == 4
     done = json.load(open(os.path.join(run, "curve.json")))
     layer1 = 1 * 8 * 24
     assert done["layer1_env_steps"] == layer1
     assert done["env_steps"] == layer1 + (8000 - layer1) // (4 * 4 * 50) * (4 * 4 * 50)
-    cfg = config_from_flags(True, methods=("reuse:1",), num_envs=8, layer2_envs=4)
-    assert _same_run(done, dataclasses.replace(cfg, local_iterations=1), "reuse")
-    assert not _same_run(done, dataclasses.replace(cfg, local_iterations=1, layer2_envs=None), "reuse")
+    cfg = dataclasses.replace(config_from_flags(True, methods=("reuse:1",), num_envs=8, layer2_envs=4,
+                                                stack_validation=3), local_iterations=1)
+    assert _same_run(done, cfg, "reuse")
+    assert not _same_run(done, dataclasses.replace(cfg, layer2_envs=None), "reuse")
+    assert not _same_run(done, dataclasses.replace(cfg, stack_validation=None), "reuse")
     capsys.readouterr()
     assert main(["compare", "--methods", "flat", "--layer2-envs", "4", "--out", out]) == 2
     assert "--layer2-envs: got 4 but --methods ['flat'] has no reuse method" in capsys.readouterr().err
@@ -379,6 +383,10 @@ def test_layer2_envs_sets_layer_2_alone_and_keys_the_finished_runs(tmp_path, cap
     assert "--layer2-envs: not with --report-only" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="--layer2-envs: got 0"):
         CompareConfig(methods=("reuse",), layer2_envs=0)
+    with pytest.raises(ConfigError, match="--stack-validation: got 3 but --methods"):
+        CompareConfig(methods=("reuse_pretrained",), local_dir="x", stack_validation=3)
+    with pytest.raises(ConfigError, match="--stack-validation: got 17"):
+        CompareConfig(methods=("reuse",), stack_validation=17)
 
 
 def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):

@@ -82,6 +82,9 @@ class CompareConfig:
     # worlds of reuse's layer 2 alone (None: num_envs). A layer-2 iteration is num_steps_per_env x decimation
     # control steps per world (200), so at 4096 worlds 0.8M env steps buy one update; the preset's 1024 buys four.
     layer2_envs: int | None = None  # [-]
+    # reuse's layer 1 picks its fold by the theta = 0 stack of this many folds on validation goals (None: the local
+    # preset's 2; 0: by the fold alone; cfg.folds: by the snake the comparison is about)
+    stack_validation: int | None = None  # [-]
 
     def __post_init__(self):
         from .. import validate as v
@@ -96,6 +99,12 @@ class CompareConfig:
         for flag, worlds in (("--num-envs", self.num_envs), ("--layer2-envs", self.layer2_envs)):
             if worlds is not None:
                 v.int_in_range(flag, worlds, 1, MAX_WORLDS)
+        if self.stack_validation is not None:
+            v.int_in_range("--stack-validation", self.stack_validation, 0, 16)
+            if not any(split_method(m)[0] == "reuse" for m in self.methods):
+                raise ConfigError(f"--stack-validation: got {self.stack_validation} but --methods "
+                                  f"{list(self.methods)} has no reuse method, allowed: --stack-validation only with "
+                                  "reuse or reuse:N (whose layer 1 it sets)")
         if self.layer2_envs is not None:
             if not any(split_method(m)[0] in ("reuse", "reuse_pretrained") for m in self.methods):
                 raise ConfigError(f"--layer2-envs: got {self.layer2_envs} but --methods {list(self.methods)} has no "
@@ -194,6 +203,12 @@ def _local_overrides(cfg: CompareConfig) -> dict:
     """Layer 1's preset overrides (the fold is the snake's, so no spec): --quick's small runs, then --num-envs
     (which wins over --quick's worlds). A3C keeps its own workers' worlds."""
     return {**(QUICK_PPO if cfg.quick else {}), **({"num_envs": cfg.num_envs} if cfg.num_envs is not None else {})}
+
+
+def _layer1_overrides(cfg: CompareConfig) -> dict:
+    """Reuse's layer-1 preset overrides: the worlds of :func:`_local_overrides`, and ``--stack-validation``."""
+    given = {"stack_validation": cfg.stack_validation} if cfg.stack_validation is not None else {}
+    return {**_local_overrides(cfg), **given}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:

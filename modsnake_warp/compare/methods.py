@@ -12,6 +12,7 @@ from ..validate import ConfigError
 from .config import (
     QUICK_A3C,
     CompareConfig,
+    _layer1_overrides,
     _layer2_overrides,
     _local_overrides,
     _ppo_overrides,
@@ -51,7 +52,7 @@ def _layer1_settings(cfg: CompareConfig) -> dict:
     (a run recorded before it existed chose on the one fold: 0)."""
     from ..train.driver import resolve_preset
 
-    return {"stack_validation": resolve_preset("local", _local_overrides(cfg), 0).get("stack_validation", 0)}
+    return {"stack_validation": resolve_preset("local", _layer1_overrides(cfg), 0).get("stack_validation", 0)}
 
 
 def _layer2(out: str, local_dir: str, cfg: CompareConfig, seed: int, device: str, say, offset: int) -> tuple:
@@ -80,7 +81,7 @@ def _run_reuse(out: str, cfg: CompareConfig, seed: int, device: str, say) -> dic
     from ..policy_io import load_policy_dir
     from ..train.driver import resolve_preset, train_local
 
-    quick = _local_overrides(cfg)
+    quick = _layer1_overrides(cfg)
     local_its = cfg.local_iterations or (2 if cfg.quick else None)
     local_preset = resolve_preset("local", quick, seed, iterations=local_its)
     _, global_preset, per_global_it = _global_preset(cfg, seed)
