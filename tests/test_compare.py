@@ -378,7 +378,7 @@ def test_layer2_envs_and_stack_validation_set_their_layer_alone_and_key_the_fini
     assert not _same_run(done, dataclasses.replace(cfg, stack_validation=None), "reuse")
     capsys.readouterr()
     assert main(["compare", "--methods", "flat", "--layer2-envs", "4", "--out", out]) == 2
-    assert "--layer2-envs: got 4 but --methods ['flat'] has no reuse method" in capsys.readouterr().err
+    assert "--layer2-envs: got 4 but --methods ['flat'] has no method with that layer" in capsys.readouterr().err
     assert main(["compare", "--report-only", "--layer2-envs", "4", "--out", out]) == 2
     assert "--layer2-envs: not with --report-only" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="--layer2-envs: got 0"):

@@ -101,14 +101,12 @@ class CompareConfig:
                 v.int_in_range(flag, worlds, 1, MAX_WORLDS)
         if self.stack_validation is not None:
             v.int_in_range("--stack-validation", self.stack_validation, 0, 16)
-            if not any(split_method(m)[0] == "reuse" for m in self.methods):
-                raise ConfigError(f"--stack-validation: got {self.stack_validation} but --methods "
-                                  f"{list(self.methods)} has no reuse method, allowed: --stack-validation only with "
-                                  "reuse or reuse:N (whose layer 1 it sets)")
-        if self.layer2_envs is not None:
-            if not any(split_method(m)[0] in ("reuse", "reuse_pretrained") for m in self.methods):
-                raise ConfigError(f"--layer2-envs: got {self.layer2_envs} but --methods {list(self.methods)} has no "
-                                  "reuse method, allowed: --layer2-envs only with reuse, reuse:N or reuse_pretrained")
+        # each flag sets one layer of reuse: refused where no method has that layer
+        for flag, value, has_it in (("--stack-validation", self.stack_validation, ("reuse",)),
+                                    ("--layer2-envs", self.layer2_envs, ("reuse", "reuse_pretrained"))):
+            if value is not None and not any(split_method(m)[0] in has_it for m in self.methods):
+                raise ConfigError(f"{flag}: got {value} but --methods {list(self.methods)} has no method with that layer, "
+                                  f"allowed: {flag} only with {', '.join(has_it)} (or reuse:N)")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
         for seed in self.seeds:  # a3c runs seed each worker at seed * 1000 + r (train/a3c.py)
