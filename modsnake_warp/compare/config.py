@@ -105,8 +105,8 @@ class CompareConfig:
         for flag, value, has_it in (("--stack-validation", self.stack_validation, ("reuse",)),
                                     ("--layer2-envs", self.layer2_envs, ("reuse", "reuse_pretrained"))):
             if value is not None and not any(split_method(m)[0] in has_it for m in self.methods):
-                raise ConfigError(f"{flag}: got {value} but --methods {list(self.methods)} has no method with that layer, "
-                                  f"allowed: {flag} only with {', '.join(has_it)} (or reuse:N)")
+                raise ConfigError(f"{flag}: got {value} but --methods {list(self.methods)} has no method with that "
+                                  f"layer, allowed: {flag} only with {', '.join(has_it)} (or reuse:N)")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"--seeds: got {list(self.seeds)}, allowed: one or more distinct integers")
         for seed in self.seeds:  # a3c runs seed each worker at seed * 1000 + r (train/a3c.py)
