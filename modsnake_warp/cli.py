@@ -10,7 +10,7 @@ import sys
 from .bench.cli import add_bench_command
 from .envs.stages import STAGES
 from .render import add_render_command
-from .runtime import int_in, parse_sets, positive_int, seed_int, setup_runtime, step_count
+from .runtime import non_negative_int, parse_sets, positive_int, seed_int, setup_runtime, step_count
 from .usd.cli import add_usd_commands
 from .validate import MAX_SEED, ConfigError
 
@@ -271,7 +271,7 @@ def _add_compare_command(sub) -> None:
     cp.add_argument("--layer2-envs", type=positive_int("--layer2-envs"), default=None,
                     help="worlds of reuse's layer 2 alone (default: --num-envs's); a layer-2 update costs 200 control "
                          "steps per world, so fewer worlds buy more updates of one budget")
-    cp.add_argument("--stack-validation", type=int_in("--stack-validation", 0, 16), default=None, metavar="FOLDS",
+    cp.add_argument("--stack-validation", type=non_negative_int("--stack-validation"), default=None, metavar="FOLDS",
                     help="reuse's layer 1 keeps the iterate whose FOLDS-fold stack at theta = 0 does best on "
                          "validation goals (default: the local preset's 2; 0: the fold alone)")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,

@@ -103,9 +103,9 @@ def positive_int(flag: str) -> Callable[[str], int]:
     return _int_type(1, None)
 
 
-def int_in(flag: str, low: int, high: int) -> Callable[[str], int]:
-    """An argparse ``type`` for an integer in [``low``, ``high``]."""
-    return _int_type(low, high)
+def non_negative_int(flag: str) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer >= 0."""
+    return _int_type(0, None)
 
 
 def seed_int(flag: str, high: int = MAX_SEED) -> Callable[[str], int]:

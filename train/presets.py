@@ -44,6 +44,7 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
 
 #: Upper bounds of the preset's counts: what a real run could want (a typo such as 1e9 fails at once).
 MAX_WORLDS = 1 << 20  # worlds per process (an H100 runs ~65k; beyond a million is a typo) [-]
+MAX_STACK_FOLDS = 16  # folds of the stack layer 1 may validate on (stack_validation) [-]
 #: Activations rsl-rl 5.5.1's MLPModel resolves (rsl_rl.utils.resolve_nn_activation).
 ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish",
                "identity")
@@ -63,7 +64,7 @@ def check_counts(preset: dict) -> None:
     if "eval_start" in preset:
         boolean("preset.eval_start", preset["eval_start"])
     if "stack_validation" in preset:
-        int_in_range("preset.stack_validation", preset["stack_validation"], 0, 16)
+        int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:

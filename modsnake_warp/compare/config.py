@@ -94,13 +94,13 @@ class CompareConfig:
         v.int_at_least("--eval-every", self.eval_every, 1)
         v.int_at_least("--eval-episodes", self.eval_episodes, 1)
         v.int_at_least("--folds", self.folds, 1)
-        from ..train.presets import MAX_WORLDS
+        from ..train.presets import MAX_STACK_FOLDS, MAX_WORLDS
 
         for flag, worlds in (("--num-envs", self.num_envs), ("--layer2-envs", self.layer2_envs)):
             if worlds is not None:
                 v.int_in_range(flag, worlds, 1, MAX_WORLDS)
         if self.stack_validation is not None:
-            v.int_in_range("--stack-validation", self.stack_validation, 0, 16)
+            v.int_in_range("--stack-validation", self.stack_validation, 0, MAX_STACK_FOLDS)
         # each flag sets one layer of reuse: refused where no method has that layer
         for flag, value, has_it in (("--stack-validation", self.stack_validation, ("reuse",)),
                                     ("--layer2-envs", self.layer2_envs, ("reuse", "reuse_pretrained"))):
