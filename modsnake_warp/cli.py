@@ -80,13 +80,17 @@ def cmd_pipeline(args) -> int:
     out = out_dir("--out", args.out)
     overrides = dict(QUICK) if args.quick else {}
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
+    # layer 1 keeps the iterate whose --folds-fold stack at theta = 0 validates best: the snake it will serve
+    # (the 2-fold pick kept a worse fold for 6 / 8 folds in 3 of 10 runs: docs/lab/comparison.md §34)
+    local_overrides = {**overrides, "stack_validation": args.folds}
     global_overrides = {**overrides, "spec": {"n": args.folds}}
     # Both stages checked before layer 1 trains: a bad layer-2 setting must not cost minutes and leave a folder.
-    check_stage("local", local_dir, device=device, overrides=overrides, seed=args.seed, force=args.force)
+    # Layer 2 first: a --folds out of range is named as the snake's (SnakeSpec.n), not as layer 1's stack.
     check_stage("global", global_dir, device=device, overrides=global_overrides, seed=args.seed, force=args.force,
                 local_pending=True)
+    check_stage("local", local_dir, device=device, overrides=local_overrides, seed=args.seed, force=args.force)
     print(f"[pipeline] layer 1: the local fold policy -> {local_dir}", flush=True)
-    lm = train_local(local_dir, device=device, overrides=overrides, seed=args.seed, force=args.force)
+    lm = train_local(local_dir, device=device, overrides=local_overrides, seed=args.seed, force=args.force)
     print(f"[pipeline] layer 2: the global theta policy over the frozen local one on {args.folds} folds -> "
           f"{global_dir}", flush=True)
     train_global(global_dir, local_dir, device=device, overrides=global_overrides, seed=args.seed, force=args.force)
@@ -190,7 +194,8 @@ def _add_pipeline_command(sub) -> None:
     pipe.add_argument("--device", default="cpu", help="cpu or cuda:N (default cpu)")
     pipe.add_argument("--seed", type=seed_int("--seed"), default=None, help="training seed (default: the preset's)")
     pipe.add_argument("--folds", type=positive_int("--folds"), default=2,
-                      help="folds n of the snake layer 2 reuses the fold policy on (default 2)")
+                      help="folds n of the snake layer 2 reuses the fold policy on; layer 1 keeps the iterate "
+                           "whose n-fold stack at theta = 0 validates best (default 2)")
     pipe.add_argument("--force", action="store_true", help="replace the policies a finished pipeline left in OUT")
     pipe.set_defaults(func=cmd_pipeline)
 
@@ -273,7 +278,7 @@ def _add_compare_command(sub) -> None:
                          "steps per world, so fewer worlds buy more updates of one budget")
     cp.add_argument("--stack-validation", type=non_negative_int("--stack-validation"), default=None, metavar="FOLDS",
                     help="reuse's layer 1 keeps the iterate whose FOLDS-fold stack at theta = 0 does best on "
-                         "validation goals (default: the local preset's 2; 0: the fold alone)")
+                         "validation goals (default: --folds, the snake compared; 0: the fold alone)")
     cp.add_argument("--jobs", type=positive_int("--jobs"), default=1,
                     help="runs at once, as child processes (default 1; A3C itself uses its workers' processes)")
     cp.add_argument("--device", default="cpu", help="cpu or cuda:N for the PPO methods (default cpu)")

@@ -247,10 +247,8 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
     from modsnake_warp.evaluate import HELD_OUT_SEED, run_episodes
     from modsnake_warp.policy_io import load_policy_dir
     from modsnake_warp.train import driver as training
-    from modsnake_warp.train import local as local_preset
 
     monkeypatch.setattr(cmp_config, "QUICK_PPO", {"num_envs": 16, "eval_every": 1, "eval_episodes": 16})
-    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 0)  # layer 1 keeps its best one-fold validation
     calls = []
 
     def rigged(env, act):  # the first validation of layer 1 (iteration 1) scores 100 %: it becomes the best
@@ -260,7 +258,8 @@ def test_reuse_seam_judges_the_local_policy_that_layer_2_reuses(tmp_path, monkey
 
     monkeypatch.setattr(training, "run_episodes", rigged)
     out = str(tmp_path / "cmp")
-    cfg = config_from_flags(True, local_iterations=3, methods=("reuse",))
+    # --stack-validation 0: layer 1 keeps its best one-fold validation
+    cfg = config_from_flags(True, local_iterations=3, methods=("reuse",), stack_validation=0)
     res = run_one(out, cfg, "reuse", 0, "cpu", print)
     assert (res["local_selected_iteration"], res["local_iterations_trained"]) == (1, 3)
     seam_steps = 3 * 16 * 24
@@ -385,8 +384,8 @@ def test_layer2_envs_and_stack_validation_set_their_layer_alone_and_key_the_fini
         CompareConfig(methods=("reuse",), layer2_envs=0)
     with pytest.raises(ConfigError, match="--stack-validation: got 3 but --methods"):
         CompareConfig(methods=("reuse_pretrained",), local_dir="x", stack_validation=3)
-    with pytest.raises(ConfigError, match="--stack-validation: got 17"):
-        CompareConfig(methods=("reuse",), stack_validation=17)
+    with pytest.raises(ConfigError, match="--stack-validation: got 65"):
+        CompareConfig(methods=("reuse",), stack_validation=65)
 
 
 def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):
@@ -405,12 +404,15 @@ def test_a3c_runs_are_not_keyed_by_num_envs(tmp_path):
     assert _same_run(a3c, other, "a3c") and not _same_run(flat, other, "flat")
 
 
-def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_path, monkeypatch):
-    """A finished reuse run records how its layer 1 chose the fold (the local preset's stack_validation); one
-    recorded before that key existed chose on the one fold. Either is read back only under the same setting."""
-    from modsnake_warp.compare.methods import _layer2_settings
-    from modsnake_warp.train import local as local_preset
+def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_path):
+    """Reuse's layer 1 keeps its fold by the stack of the comparison's own folds unless --stack-validation says
+    otherwise; a finished run records that count, and one recorded before the key existed chose on the one fold
+    (0). Either is read back only under the same setting."""
+    from modsnake_warp.compare.methods import _layer1_settings, _layer2_settings
 
+    for folds, given, want in ((2, None, 2), (6, None, 6), (6, 2, 2), (8, 0, 0)):
+        cfg = config_from_flags(True, methods=("reuse",), folds=folds, stack_validation=given)
+        assert _layer1_settings(cfg) == {"stack_validation": want}, (folds, given)
     cfg = config_from_flags(True, methods=("reuse",))
     d = str(tmp_path / "r")
     _write_run(d, "reuse", 0, [(0, 0.0), (1000, 0.5)], budget=cfg.budget // U, eval_every=cfg.eval_every,
@@ -418,11 +420,10 @@ def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_p
     done = json.load(open(os.path.join(run_dir(d, "reuse", 0), "curve.json")))
     for k in ("budget", "eval_every", "eval_episodes", "num_envs"):
         done[k] = getattr(cfg, k)
-    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 0)
-    assert _same_run(done, cfg, "reuse")  # no record: the one fold, as today's preset
-    monkeypatch.setitem(local_preset.PRESET, "stack_validation", 2)
-    assert not _same_run(done, cfg, "reuse")
+    assert not _same_run(done, cfg, "reuse")  # no record: chosen on the one fold, today's default is the 2-fold stack
+    assert _same_run(done, dataclasses.replace(cfg, stack_validation=0), "reuse")
     assert _same_run({**done, "layer1": {"stack_validation": 2}}, cfg, "reuse")
+    assert not _same_run({**done, "layer1": {"stack_validation": 2}}, dataclasses.replace(cfg, folds=6), "reuse")
 
 
 def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):

@@ -20,6 +20,8 @@ def test_pipeline_quick_end_to_end(tmp_path, capsys):
         assert json.load(f)["n"] == 3  # --folds reaches layer 2
     with open(os.path.join(out, "local", "spec.json")) as f:
         assert json.load(f)["n"] == 1  # layer 1 is always one fold
+    with open(os.path.join(out, "local", "config.json")) as f:
+        assert json.load(f)["preset"]["stack_validation"] == 3  # ... kept by the stack it will serve
 
 
 def test_pipeline_folds_must_be_positive(capsys):

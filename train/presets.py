@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 
 from modsnake_warp.envs.stages import get_stage
+from modsnake_warp.spec import MAX_FOLDS
 from modsnake_warp.validate import (
     MAX_SEED,
     ConfigError,
@@ -44,7 +45,7 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
 
 #: Upper bounds of the preset's counts: what a real run could want (a typo such as 1e9 fails at once).
 MAX_WORLDS = 1 << 20  # worlds per process (an H100 runs ~65k; beyond a million is a typo) [-]
-MAX_STACK_FOLDS = 16  # folds of the stack layer 1 may validate on (stack_validation) [-]
+MAX_STACK_FOLDS = MAX_FOLDS  # folds of the stack layer 1 may validate on (stack_validation): any snake's [-]
 #: Activations rsl-rl 5.5.1's MLPModel resolves (rsl_rl.utils.resolve_nn_activation).
 ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish",
                "identity")

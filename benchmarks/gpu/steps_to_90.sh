@@ -8,7 +8,7 @@
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md).
 # L2W: worlds of reuse's layer 2 alone (`compare --layer2-envs`; empty: $W). FLAT_FOLDS: the n that flat PPO runs on
 # (default $FOLDS; empty: none, e.g. when the flat runs of an earlier campaign with the same settings stand).
-# SV: layer 1's --stack-validation (empty: the local preset's 2; "n": each comparison's own folds).
+# SV: layer 1's --stack-validation (empty or "n": compare's default, each comparison's own folds; a number: that many).
 # A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 L1=2 BR=8000 BF=8000 ER=2000 EF=2000 QUICK=--quick
 set -u
 . "$(dirname "$0")/common.sh"

@@ -82,8 +82,9 @@ class CompareConfig:
     # worlds of reuse's layer 2 alone (None: num_envs). A layer-2 iteration is num_steps_per_env x decimation
     # control steps per world (200), so at 4096 worlds 0.8M env steps buy one update; the preset's 1024 buys four.
     layer2_envs: int | None = None  # [-]
-    # reuse's layer 1 picks its fold by the theta = 0 stack of this many folds on validation goals (None: the local
-    # preset's 2; 0: by the fold alone; cfg.folds: by the snake the comparison is about)
+    # reuse's layer 1 picks its fold by the theta = 0 stack of this many folds on validation goals (None: the
+    # comparison's own folds, the snake it is about; 0: by the fold alone). Chosen on validation: on 6 and 8 folds
+    # the 2-fold pick kept a worse iterate for 3 of 10 GPU runs (docs/lab/comparison.md §34)
     stack_validation: int | None = None  # [-]
 
     def __post_init__(self):
@@ -204,9 +205,10 @@ def _local_overrides(cfg: CompareConfig) -> dict:
 
 
 def _layer1_overrides(cfg: CompareConfig) -> dict:
-    """Reuse's layer-1 preset overrides: the worlds of :func:`_local_overrides`, and ``--stack-validation``."""
-    given = {"stack_validation": cfg.stack_validation} if cfg.stack_validation is not None else {}
-    return {**_local_overrides(cfg), **given}
+    """Reuse's layer-1 preset overrides: the worlds of :func:`_local_overrides`, and ``--stack-validation`` (by
+    default the comparison's folds)."""
+    folds = cfg.folds if cfg.stack_validation is None else cfg.stack_validation
+    return {**_local_overrides(cfg), "stack_validation": folds}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
