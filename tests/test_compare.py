@@ -364,6 +364,7 @@ def test_layer2_envs_and_stack_validation_set_their_layer_alone_and_key_the_fini
     run = os.path.join(out, "reuse_l1_1", "seed0")
     local = json.load(open(os.path.join(run, "local", "config.json")))["preset"]
     assert local["num_envs"] == 8 and local["stack_validation"] == 3
+    assert local["runner"]["algorithm"]["use_mixed_precision"] is False  # float32, as flat PPO's, on any CPU
     assert json.load(open(os.path.join(run, "local", "metrics.json")))["selected_by"] == "stack_validation (3 folds)"
     assert json.load(open(os.path.join(run, "global", "config.json")))["preset"]["num_envs"] == 4
     done = json.load(open(os.path.join(run, "curve.json")))

@@ -240,5 +240,49 @@ def test_mixed_precision_autocasts_the_update_and_only_the_update(mixed):
     assert all(s.dtype == torch.float32 for st in tr.alg.optimizer.state.values() for s in st.values()
                if torch.is_tensor(s) and s.is_floating_point())
     bad = {**base, "algorithm": {**base["algorithm"], "use_mixed_precision": "yes"}}
-    with pytest.raises(ConfigError, match=r"preset.runner.algorithm.use_mixed_precision: got 'yes'"):
+    with pytest.raises(ConfigError, match=r"preset.runner.algorithm.use_mixed_precision: got 'yes', allowed: True, "
+                                          r"False or 'auto'"):
         check_runner(bad, num_envs=64)
+
+
+def test_auto_mixed_precision_is_bfloat16_only_on_a_cpu_with_native_bfloat16(monkeypatch):
+    """"auto" resolves to bfloat16 on a CPU whose flags name AVX512-BF16 or AMX-BF16 and to float32 on any other CPU
+    and on a GPU; a resumed run keeps what it trained with; a bool is left alone."""
+    from modsnake_warp.train import presets
+
+    for flags, want in (({"avx2", "avx512f", "avx512_bf16"}, True), ({"avx2", "amx_bf16", "amx_tile"}, True),
+                        ({"avx2", "avx512f", "avx512_vnni"}, False), (set(), False)):
+        monkeypatch.setattr(presets, "_cpu_flags", lambda f=flags: f)
+        assert presets.native_bfloat16("cpu") is want, flags
+        assert presets.native_bfloat16("cuda:0") is False
+        for saved, resolved in ((None, want), (False, False), (True, True)):
+            preset = {"runner": {"algorithm": {"use_mixed_precision": "auto"}}}
+            presets.resolve_mixed_precision(preset, "cpu", saved)
+            assert preset["runner"]["algorithm"]["use_mixed_precision"] is resolved, (flags, saved)
+        fixed = {"runner": {"algorithm": {"use_mixed_precision": False}}}
+        presets.resolve_mixed_precision(fixed, "cpu")
+        assert fixed["runner"]["algorithm"]["use_mixed_precision"] is False
+
+
+def test_a_local_run_records_the_precision_auto_chose_on_this_cpu(tmp_path):
+    """The local preset's "auto": config.json records a bool, bfloat16 exactly when /proc/cpuinfo lists a native
+    bfloat16 instruction set (read here on its own); a run trained the other way resumes under "auto" as it
+    trained (no --set needed, none refused)."""
+    from modsnake_warp.train.driver import train_local
+
+    flags = set()
+    if os.path.isfile("/proc/cpuinfo"):
+        flags = {w for line in open("/proc/cpuinfo") if line.startswith("flags") for w in line.split(":")[1].split()}
+    want = "avx512_bf16" in flags or "amx_bf16" in flags
+    tiny = {"num_envs": 8, "iterations": 1, "eval_every": 0, "eval_episodes": 8, "stack_validation": 0}
+
+    def recorded(out):
+        return json.load(open(os.path.join(out, "config.json")))["preset"]["runner"]["algorithm"]["use_mixed_precision"]
+
+    out, other = str(tmp_path / "l"), str(tmp_path / "o")
+    train_local(out, device="cpu", overrides=tiny)
+    assert recorded(out) is want
+    train_local(other, device="cpu", overrides={**tiny, "runner": {"algorithm": {"use_mixed_precision": not want}}})
+    train_local(other, device="cpu", overrides=tiny, resume=True)
+    assert recorded(other) is (not want)
+    assert json.load(open(os.path.join(other, "metrics.json")))["iterations"] == 2

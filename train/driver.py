@@ -20,9 +20,12 @@ from modsnake_warp.policy_io import PolicyDir, load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
-from .presets import check_counts, load_preset, merge, update_threads
+from .presets import check_counts, load_preset, merge, resolve_mixed_precision, update_threads
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import RunDir, recorded_env_steps, selection_score
+
+#: The preset key "auto" mixed precision resolves per device (train.presets.resolve_mixed_precision).
+MIXED_PRECISION = "runner.algorithm.use_mixed_precision"
 
 if TYPE_CHECKING:
     from .ppo import PPOTrainer
@@ -110,6 +113,9 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     if not isinstance(out, str) or not out:
         raise ConfigError(f"--out: got {out!r}, allowed: a directory path")
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
+    run = RunDir(out)
+    # "auto" becomes this device's choice (a resumed run's own), so config.json records what the run trains with
+    resolve_mixed_precision(preset, device, run.saved_preset_value(MIXED_PRECISION) if resume else None)
     n_set = preset["spec"].get("n", 1)
     if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
         raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "
@@ -143,7 +149,6 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
         config["reuse"] = preset["reuse"]
         if preset.get("init_from") is not None:
             init_checkpoint = _init_checkpoint(preset, spec)
-    run = RunDir(out)
     if resume:
         run.check_resume(stage, preset, local_dir if entry.needs_local else None)
     run.check_fresh(resume=resume, force=force)

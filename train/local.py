@@ -23,5 +23,10 @@ PRESET = {
     "reach": {"init_q_scale": 0.5, "near_goal_fraction": 0.3},
     # Measured on the servo fold (H200, 4096 worlds, validation goals): [256, 256, 128] 99.3 % after 200
     # iterations against 97.6 % for [128, 128] (docs/lab/layer2.md §12).
-    "runner": ppo_runner(num_steps_per_env=24, hidden_dims=[256, 256, 128], init_std=0.5),  # rsl-rl OnPolicyRunner
+    # use_mixed_precision "auto": the update in bfloat16 on a CPU that computes it natively, float32 elsewhere (a GPU
+    # included, not yet measured). Measured (docs/lab/main_job.md, this CPU, five training seeds, validation goals):
+    # the 2-fold stack at theta = 0 best 95.9 % mean against float32's 93.0 % (ahead on 4 of 5), 1.6x faster beside
+    # another run, ~8 % alone.
+    "runner": ppo_runner(num_steps_per_env=24, hidden_dims=[256, 256, 128], init_std=0.5,  # rsl-rl OnPolicyRunner
+                         use_mixed_precision="auto"),
 }

@@ -94,6 +94,35 @@ def update_threads(preset: dict, device: str) -> int:
     return max(1, min(4, cores))
 
 
+def native_bfloat16(device: str) -> bool:
+    """Whether "auto" mixed precision takes bfloat16 on ``device``: a CPU that computes it natively (AVX512-BF16 or
+    AMX in Linux's /proc/cpuinfo flags; elsewhere autocast emulates it and is slower). A GPU: False, float32, until
+    bfloat16 is measured against it there (docs/lab/main_job.md measured it on this project's CPU only)."""
+    if not str(device).startswith("cpu"):
+        return False
+    return bool({"avx512_bf16", "amx_bf16"} & _cpu_flags())
+
+
+def _cpu_flags() -> set:
+    """The CPU's feature flags from /proc/cpuinfo (empty where there is none)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.partition(":")[2].split())
+    except OSError:
+        pass
+    return set()
+
+
+def resolve_mixed_precision(preset: dict, device: str, saved=None) -> None:
+    """The preset's runner.algorithm.use_mixed_precision "auto" made a bool in place, before the run records it:
+    ``saved`` (the value a resumed run trained with) when given, else :func:`native_bfloat16` of ``device``."""
+    algorithm = preset.get("runner", {}).get("algorithm", {})
+    if algorithm.get("use_mixed_precision") == "auto":
+        algorithm["use_mixed_precision"] = bool(saved) if saved is not None else native_bfloat16(device)
+
+
 def _check_model(where: str, model: dict, actor: bool) -> None:
     one_of(f"{where}.class_name", model["class_name"], ("MLPModel", "FoldSharedMLPModel"))
     dims = model["hidden_dims"]
@@ -144,6 +173,9 @@ def check_runner(runner: dict, num_envs: int, where: str = "preset.runner") -> N
             if runner.get(key, off) != off:
                 raise ConfigError(f"{where}.{key}: got {runner[key]!r} with {at}.schedule 'adaptive', allowed: "
                                   f"{off} (or schedule 'fixed')")
-    boolean(f"{at}.use_mixed_precision", a.get("use_mixed_precision", False))  # absent in runs saved before it
+    mixed = a.get("use_mixed_precision", False)  # absent in runs saved before it
+    if mixed != "auto" and not isinstance(mixed, bool):
+        raise ConfigError(f"{at}.use_mixed_precision: got {mixed!r}, allowed: True, False or 'auto' (bfloat16 where "
+                          "the device computes it natively)")
     int_in_range(f"{at}.num_learning_epochs", a["num_learning_epochs"], 1, 1000)
     int_in_range(f"{at}.num_mini_batches", a["num_mini_batches"], 1, num_envs * runner["num_steps_per_env"])

@@ -81,6 +81,14 @@ class RunDir:
                 raise ConfigError(f"--resume: --local {local_dir} is not the fold policy {self.path} was trained "
                                   f"over, allowed: {os.path.join(self.path, 'local')}")
 
+    def saved_preset_value(self, key: str):
+        """The value of preset ``key`` (dotted) the run here trained with: its config.json's, :data:`RESUME_DEFAULTS`'
+        for a run saved before the key, None without a config.json."""
+        path = os.path.join(self.path, "config.json")
+        if not os.path.isfile(path):
+            return None
+        return {**RESUME_DEFAULTS, **_flat(read_object(path, "config.json").get("preset", {}))}.get(key)
+
     def saved_sessions(self, resume: bool) -> list:
         """The sessions config.json recorded before this one (only when resuming; a fresh run has none)."""
         path = os.path.join(self.path, "config.json")

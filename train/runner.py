@@ -18,7 +18,7 @@ PPO_ALGORITHM = {
     "max_grad_norm": 1.0,
     # rsl-rl's own: the update's forward passes and losses under torch.autocast to bfloat16 (weights, Adam and the
     # rollouts stay float32); fast only where the device computes bfloat16 natively (a GPU; a CPU with AVX512-BF16
-    # or AMX)
+    # or AMX). "auto": bfloat16 where train.presets.native_bfloat16 says so, resolved when a run starts
     "use_mixed_precision": False,
 }
 

@@ -205,10 +205,13 @@ def _local_overrides(cfg: CompareConfig) -> dict:
 
 
 def _layer1_overrides(cfg: CompareConfig) -> dict:
-    """Reuse's layer-1 preset overrides: the worlds of :func:`_local_overrides`, and ``--stack-validation`` (by
-    default the comparison's folds)."""
+    """Reuse's layer-1 preset overrides: the worlds of :func:`_local_overrides`, ``--stack-validation`` (by
+    default the comparison's folds) and a float32 update."""
     folds = cfg.folds if cfg.stack_validation is None else cfg.stack_validation
-    return {**_local_overrides(cfg), "stack_validation": folds}
+    # float32 as every other method's update (the local preset's "auto" bfloat16 is measured for layer 1 alone, not
+    # for flat PPO), so the methods share their numerics and finished runs read back as they trained
+    float32 = {"algorithm": {"use_mixed_precision": False}}
+    return {**_local_overrides(cfg), "stack_validation": folds, "runner": float32}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
