@@ -56,8 +56,8 @@ def test_with_it_off_validation_is_the_one_fold(tmp_path):
 def test_stack_validation_refuses_what_it_cannot_run(tmp_path):
     from modsnake_warp.train.driver import train_global, train_local
 
-    with pytest.raises(ConfigError, match=r"preset.stack_validation: got 17, allowed: an integer in \[0, 16\]"):
-        train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation": 17}, iterations=1, quiet=True)
+    with pytest.raises(ConfigError, match=r"preset.stack_validation: got 65, allowed: an integer in \[0, 64\]"):
+        train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation": 65}, iterations=1, quiet=True)
     with pytest.raises(ConfigError, match=r"preset: unknown key 'stack_validation'"):
         train_global(str(tmp_path / "b"), str(tmp_path / "a"), overrides={"stack_validation": 2}, quiet=True)
 
