@@ -256,12 +256,12 @@ def test_auto_mixed_precision_is_bfloat16_only_on_a_cpu_with_native_bfloat16(mon
         assert presets.native_bfloat16("cpu") is want, flags
         assert presets.native_bfloat16("cuda:0") is False
         for saved, resolved in ((None, want), (False, False), (True, True)):
-            preset = {"runner": {"algorithm": {"use_mixed_precision": "auto"}}}
-            presets.resolve_mixed_precision(preset, "cpu", saved)
-            assert preset["runner"]["algorithm"]["use_mixed_precision"] is resolved, (flags, saved)
-        fixed = {"runner": {"algorithm": {"use_mixed_precision": False}}}
+            algorithm = {"use_mixed_precision": "auto"}
+            presets.resolve_mixed_precision(algorithm, "cpu", saved)
+            assert algorithm["use_mixed_precision"] is resolved, (flags, saved)
+        fixed = {"use_mixed_precision": False}
         presets.resolve_mixed_precision(fixed, "cpu")
-        assert fixed["runner"]["algorithm"]["use_mixed_precision"] is False
+        assert fixed["use_mixed_precision"] is False
 
 
 def test_a_local_run_records_the_precision_auto_chose_on_this_cpu(tmp_path):

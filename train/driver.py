@@ -22,10 +22,7 @@ from modsnake_warp.validate import ConfigError
 
 from .presets import check_counts, load_preset, merge, resolve_mixed_precision, update_threads
 from .progress import Progress, fmt_steps, fmt_time
-from .run_dir import RunDir, recorded_env_steps, selection_score
-
-#: The preset key "auto" mixed precision resolves per device (train.presets.resolve_mixed_precision).
-MIXED_PRECISION = "runner.algorithm.use_mixed_precision"
+from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, selection_score
 
 if TYPE_CHECKING:
     from .ppo import PPOTrainer
@@ -115,7 +112,8 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
     run = RunDir(out)
     # "auto" becomes this device's choice (a resumed run's own), so config.json records what the run trains with
-    resolve_mixed_precision(preset, device, run.saved_preset_value(MIXED_PRECISION) if resume else None)
+    resolve_mixed_precision(preset["runner"]["algorithm"], device,
+                            run.saved_preset_value(MIXED_PRECISION) if resume else None)
     n_set = preset["spec"].get("n", 1)
     if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
         raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "

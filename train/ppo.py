@@ -75,10 +75,9 @@ class PPOTrainer:
         self.env = env
         self.update_threads = update_threads
         cfg = {**runner_cfg, "algorithm": dict(runner_cfg["algorithm"])}
-        if cfg["algorithm"].get("use_mixed_precision") == "auto":  # a preset not resolved by the driver (benches)
-            from .presets import native_bfloat16
+        from .presets import resolve_mixed_precision
 
-            cfg["algorithm"]["use_mixed_precision"] = native_bfloat16(str(device))
+        resolve_mixed_precision(cfg["algorithm"], str(device))  # "auto" in a preset the driver did not resolve (benches)
         # Ours, not rsl-rl's: start the actor at a zero mean action (the prior of a residual-style action).
         zero_init = bool(cfg.pop("zero_init_actor_output", False))
         self.actor_lr_scale = float(cfg.pop("actor_lr_scale", 1.0))

@@ -115,10 +115,9 @@ def _cpu_flags() -> set:
     return set()
 
 
-def resolve_mixed_precision(preset: dict, device: str, saved=None) -> None:
-    """The preset's runner.algorithm.use_mixed_precision "auto" made a bool in place, before the run records it:
+def resolve_mixed_precision(algorithm: dict, device: str, saved=None) -> None:
+    """A runner's ``algorithm`` dict with use_mixed_precision "auto" made a bool in place (before a run records it):
     ``saved`` (the value a resumed run trained with) when given, else :func:`native_bfloat16` of ``device``."""
-    algorithm = preset.get("runner", {}).get("algorithm", {})
     if algorithm.get("use_mixed_precision") == "auto":
         algorithm["use_mixed_precision"] = bool(saved) if saved is not None else native_bfloat16(device)
 

@@ -21,9 +21,11 @@ LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
 #: threads (none of them changes what the policy learns; the validation history records when each evaluation
 #: ran).
 RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads")
+#: The preset key whose "auto" a run resolves per device and a resume takes from the run (train.presets).
+MIXED_PRECISION = "runner.algorithm.use_mixed_precision"
 #: Preset keys added after runs were saved, with the value those runs trained with: a resume of such a run compares
 #: against it instead of "(absent)".
-RESUME_DEFAULTS = {"runner.algorithm.use_mixed_precision": False}
+RESUME_DEFAULTS = {MIXED_PRECISION: False}
 
 
 def selection_score(entry: dict) -> float:
@@ -64,7 +66,7 @@ class RunDir:
                               f"{saved.get('stage')}' to continue it (or a new --out for a {stage!r} run)")
         if "reuse" in preset and "reuse" in saved.get("preset", {}):
             self._check_same_reuse(saved, preset["reuse"])
-        before = {**RESUME_DEFAULTS, **_flat(saved.get("preset", {}))}
+        before = _trained_with(saved)
         after = _flat(preset)
         for key in sorted(set(before) | set(after)):
             if key in RESUME_FREE or key.startswith("reuse."):
@@ -87,7 +89,7 @@ class RunDir:
         path = os.path.join(self.path, "config.json")
         if not os.path.isfile(path):
             return None
-        return {**RESUME_DEFAULTS, **_flat(read_object(path, "config.json").get("preset", {}))}.get(key)
+        return _trained_with(read_object(path, "config.json")).get(key)
 
     def saved_sessions(self, resume: bool) -> list:
         """The sessions config.json recorded before this one (only when resuming; a fresh run has none)."""
@@ -163,6 +165,12 @@ class RunDir:
     def write_metrics(self, metrics: dict) -> None:
         """``metrics.json``: final held-out success and the run's accounting."""
         write_json(os.path.join(self.path, "metrics.json"), metrics)
+
+
+def _trained_with(config: dict) -> dict:
+    """A saved run's config.json ``config`` as the flat preset it trained with (dotted keys), :data:`RESUME_DEFAULTS`
+    filled in for keys added after it was saved."""
+    return {**RESUME_DEFAULTS, **_flat(config.get("preset", {}))}
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
