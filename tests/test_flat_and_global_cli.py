@@ -157,6 +157,25 @@ def test_a_run_saved_before_mixed_precision_resumes_as_it_trained(global_dir, tm
     assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY]) == 0
 
 
+def test_layer2_records_the_processes_auto_chose_and_old_runs_resume_on_one(global_dir, tmp_path, capsys):
+    """The global preset's processes "auto": config.json records the number the run stepped its worlds on (the
+    usable cores, at most 2, counted here on their own); a run saved with 1 process resumes under "auto" on 1."""
+    import shutil
+
+    want = min(2, len(os.sched_getaffinity(0)), 8)
+    assert json.load(open(os.path.join(global_dir, "config.json")))["preset"]["processes"] == want
+    old = str(tmp_path / "one")
+    shutil.copytree(global_dir, old)
+    path = os.path.join(old, "config.json")
+    config = json.load(open(path))
+    config["preset"]["processes"] = 1  # what every layer-2 run wrote before "auto"
+    json.dump(config, open(path, "w"))
+    capsys.readouterr()
+    assert main(["train", "global", "--local", os.path.join(old, "local"), "--out", old, "--resume", *TINY]) == 0
+    assert " in 2 processes" not in capsys.readouterr().out
+    assert json.load(open(path))["preset"]["processes"] == 1
+
+
 def test_replay_missed_restarts_worlds_on_goals_they_missed_in_both_frames():
     """ReachConfig.replay_missed = 1: after a time-out in which every world missed (straight arm, zero actions),
     each world's new goal is one of the missed goals, in the mount and the world frame together; without it the

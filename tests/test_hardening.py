@@ -337,3 +337,33 @@ def test_update_threads_preset_key(monkeypatch):
         resolve_preset("local", {"update_threads": 0})
     with pytest.raises(ConfigError, match=r"preset.update_threads: got 'many'"):
         resolve_preset("local", {"update_threads": "many"})
+
+
+def test_processes_auto_takes_two_cpu_cores_and_one_process_elsewhere(monkeypatch):
+    """Layer 2's processes "auto": the usable cores up to 2 (and the worlds) on a CPU, 1 on a GPU and under
+    torchrun, a resumed run's own value; a number is left alone; anything else is one line naming 'auto'."""
+    import os
+
+    from modsnake_warp.compare.config import CompareConfig, _layer2_overrides
+    from modsnake_warp.train.driver import resolve_preset
+    from modsnake_warp.train.presets import resolve_processes
+
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    assert resolve_preset("global", {})["processes"] == "auto"
+    for cores, device, world, saved, worlds, want in ((16, "cpu", 1, None, 1024, 2), (2, "cpu", 1, None, 1024, 2),
+                                                      ({0}, "cpu", 1, None, 1024, 1), (16, "cuda:0", 1, None, 1024, 1),
+                                                      (16, "cpu", 2, None, 1024, 1), (16, "cpu", 1, 1, 1024, 1),
+                                                      (16, "cpu", 1, None, 1, 1)):
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid, c=cores: c if isinstance(c, set) else set(range(c)))
+        monkeypatch.setenv("WORLD_SIZE", str(world))
+        preset = resolve_preset("global", {"num_envs": worlds})
+        resolve_processes(preset, device, saved)
+        assert preset["processes"] == want, (cores, device, world, saved, worlds)
+    fixed = resolve_preset("global", {"processes": 1})
+    resolve_processes(fixed, "cpu")
+    assert fixed["processes"] == 1
+    for bad in (0, "many", 2.0):
+        with pytest.raises(ConfigError, match=r"preset.processes: got .*, allowed: an integer in \[1, 64\] or 'auto'"):
+            resolve_preset("global", {"processes": bad})
+    # compare keeps one process for layer 2, as for every other PPO run and its finished comparisons
+    assert _layer2_overrides(CompareConfig())["processes"] == 1

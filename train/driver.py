@@ -20,7 +20,7 @@ from modsnake_warp.policy_io import PolicyDir, load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
-from .presets import check_counts, load_preset, merge, resolve_mixed_precision, update_threads
+from .presets import check_counts, load_preset, merge, resolve_mixed_precision, resolve_processes, update_threads
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, selection_score
 
@@ -114,6 +114,7 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     # "auto" becomes this device's choice (a resumed run's own), so config.json records what the run trains with
     resolve_mixed_precision(preset["runner"]["algorithm"], device,
                             run.saved_preset_value(MIXED_PRECISION) if resume else None)
+    resolve_processes(preset, device, run.saved_preset_value("processes") if resume else None)
     n_set = preset["spec"].get("n", 1)
     if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
         raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "

@@ -6,7 +6,11 @@ PRESET = {
     # Parallel worlds (each an n-fold snake): 1024 x 4 global steps x 50 control steps = 205k control steps and 4096
     # theta samples per iteration (the runs of docs/lab/layer2.md §27).
     "num_envs": 1024,
-    "processes": 1,  # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread)
+    # CPU worker processes stepping the worlds (one per core; Warp's CPU kernels use one thread). "auto": the usable
+    # cores, at most 2 (1 on a GPU and under torchrun), resolved when a run starts. Measured (docs/lab/main_job.md,
+    # 2 CPU cores, 2 folds, 10 iterations): 2 processes train 1.61x faster than 1 (35.8 against 57.5 s); layer 2's
+    # collection is nearly all of its iteration (physics, the frozen fold's inference, the plan), unlike layer 1's.
+    "processes": "auto",
     "update_threads": "auto",  # torch threads of the PPO update on a CPU ("auto": the usable cores, at most 4)
     "iterations": 60,  # PPO iterations of the detour theta (4 global steps of 1 s each): 2 folds, validation, three
     #                    layer-2 seeds: best at 60 / 50 / 30, every evaluation from 20 on above theta = 0

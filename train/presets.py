@@ -54,10 +54,13 @@ ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "soft
 def check_counts(preset: dict) -> None:
     """The counts a run needs must be positive and below the bounds a real run could want."""
     int_in_range("preset.num_envs", preset["num_envs"], 1, MAX_WORLDS)
-    int_in_range("preset.processes", preset["processes"], 1, 64)
-    if preset["processes"] > preset["num_envs"]:
-        raise ConfigError(f"preset.processes: got {preset['processes']}, allowed: 1..{preset['num_envs']} "
-                          "(preset.num_envs)")
+    if preset["processes"] != "auto":  # "auto" is resolved when a run starts (resolve_processes)
+        value = preset["processes"]
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 64:
+            raise ConfigError(f"preset.processes: got {value!r}, allowed: an integer in [1, 64] or 'auto'")
+        if preset["processes"] > preset["num_envs"]:
+            raise ConfigError(f"preset.processes: got {preset['processes']}, allowed: 1..{preset['num_envs']} "
+                              "(preset.num_envs) or 'auto'")
     int_in_range("preset.iterations", preset["iterations"], 1, 10_000_000)
     int_in_range("preset.eval_episodes", preset["eval_episodes"], 1, MAX_WORLDS)
     int_in_range("preset.eval_every", preset["eval_every"], 0, 10_000_000)
@@ -80,18 +83,43 @@ def update_threads(preset: dict, device: str) -> int:
     2 threads make the fold preset's update 1.8x faster; collection keeps one (Warp's CPU kernels are single
     threaded); with OMP_WAIT_POLICY=PASSIVE (set by `import modsnake_warp`) two such trainings at once run as fast
     as with one thread each."""
-    import os
-
     value = preset.get("update_threads", 1)
     if value != "auto":
         return int(value)
     if str(device).startswith("cuda"):
         return 1
+    return max(1, min(4, usable_cores()))
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity on Linux, the machine's elsewhere)."""
+    import os
+
     try:
-        cores = len(os.sched_getaffinity(0))
+        return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(4, cores))
+        return os.cpu_count() or 1
+
+
+#: The most worker processes "auto" takes: measured on 2 cores only, and a run's goal streams depend on the count,
+#: so every machine with 2 cores or more trains the same run.
+AUTO_PROCESSES = 2
+
+
+def resolve_processes(preset: dict, device: str, saved=None) -> None:
+    """A preset with processes "auto" made an int in place (before a run records it): ``saved`` (the value a resumed
+    run trained with) when given; else 1 off the CPU (one process drives a GPU) and under torchrun (a rank is a
+    process already); else the usable cores, at most :data:`AUTO_PROCESSES` and the worlds."""
+    import os
+
+    if preset.get("processes") != "auto":
+        return
+    if saved is not None:
+        preset["processes"] = int(saved)
+    elif not str(device).startswith("cpu") or int(os.getenv("WORLD_SIZE", "1")) > 1:
+        preset["processes"] = 1
+    else:
+        preset["processes"] = max(1, min(AUTO_PROCESSES, usable_cores(), preset["num_envs"]))
 
 
 def native_bfloat16(device: str) -> bool:

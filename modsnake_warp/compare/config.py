@@ -221,4 +221,7 @@ def _ppo_overrides(cfg: CompareConfig) -> dict:
 
 def _layer2_overrides(cfg: CompareConfig) -> dict:
     """Layer 2's preset overrides: the n-fold PPO stages', with ``--layer2-envs`` worlds when given."""
-    return {**_ppo_overrides(cfg), **({"num_envs": cfg.layer2_envs} if cfg.layer2_envs is not None else {})}
+    # one process, as every other method's PPO run (and as the comparisons made before "auto"), so that --jobs
+    # runs share the cores the same way and finished runs read back as they trained
+    return {**_ppo_overrides(cfg), "processes": 1,
+            **({"num_envs": cfg.layer2_envs} if cfg.layer2_envs is not None else {})}
