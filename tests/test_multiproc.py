@@ -40,8 +40,22 @@ def test_process_count_is_checked():
 
 
 def test_a_failing_worker_raises_with_its_traceback():
-    with pytest.raises(RuntimeError, match="worker 0 failed"):
-        ProcessVecEnv(EnvFactory("walk", SnakeSpec().to_dict(), {"reach": {}}, seed=0), num_envs=2, processes=2)
+    # a config without its "reach" section: a KeyError inside the worker, not a setting it refuses
+    with pytest.raises(RuntimeError, match="(?s)worker 0 failed.*KeyError: 'reach'"):
+        ProcessVecEnv(EnvFactory("flat", SnakeSpec().to_dict(), {}, seed=0), num_envs=2, processes=2)
+
+
+def test_a_bad_setting_in_a_worker_is_the_same_one_line_config_error():
+    """A setting the env refuses when a worker builds it comes back as that ConfigError (its one line, as on one
+    process), not as a worker's traceback."""
+    from modsnake_warp.envs import ReachConfig
+
+    with pytest.raises(ConfigError) as one:
+        ReachConfig.from_dict({"episode_s": -1.0})
+    with pytest.raises(ConfigError) as worker:
+        ProcessVecEnv(EnvFactory("flat", SnakeSpec().to_dict(), {"reach": {"episode_s": -1.0}}, seed=0), num_envs=2,
+                      processes=2)
+    assert str(worker.value) == str(one.value) and "\n" not in str(worker.value)
 
 
 def test_a_stage_trains_on_two_processes(tmp_path, capsys):

@@ -77,6 +77,8 @@ def _worker(factory: EnvFactory, num_envs: int, rank: int, conn) -> None:
             elif cmd == "close":
                 conn.send(("ok", None))
                 return
+    except ConfigError as e:  # a bad setting: the parent raises it as it is, one line as in one process
+        conn.send(("config_error", str(e)))
     except Exception:  # sent to the parent, which raises it with the worker's traceback
         conn.send(("error", traceback.format_exc()))
 
@@ -129,6 +131,9 @@ class ProcessVecEnv(VecEnv):
             status, payload = self._conns[rank].recv()
         except EOFError:
             raise RuntimeError(f"ProcessVecEnv: worker {rank} died (exit code {self._procs[rank].exitcode})") from None
+        if status == "config_error":
+            self.close()
+            raise ConfigError(payload)
         if status == "error":
             self.close()
             raise RuntimeError(f"ProcessVecEnv: worker {rank} failed:\n{payload}")
