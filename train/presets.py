@@ -101,8 +101,8 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-#: The most worker processes "auto" takes: measured on 2 cores only, and a run's goal streams depend on the count,
-#: so every machine with 2 cores or more trains the same run.
+#: The most worker processes "auto" takes: measured on 2 cores only, and a run's goal streams depend on the count
+#: (each worker draws its own), so a larger machine does not change them.
 AUTO_PROCESSES = 2
 
 
