@@ -112,9 +112,9 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
     preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
     run = RunDir(out)
     # "auto" becomes this device's choice (a resumed run's own), so config.json records what the run trains with
-    resolve_mixed_precision(preset["runner"]["algorithm"], device,
-                            run.saved_preset_value(MIXED_PRECISION) if resume else None)
-    resolve_processes(preset, device, run.saved_preset_value("processes") if resume else None)
+    saved = run.saved_preset() if resume else {}  # config.json read once for both
+    resolve_mixed_precision(preset["runner"]["algorithm"], device, saved.get(MIXED_PRECISION))
+    resolve_processes(preset, device, saved.get("processes"))
     n_set = preset["spec"].get("n", 1)
     if entry.fold_only and n_set != 1:  # spec_of would quietly train one fold: say so instead
         raise ConfigError(f"--set spec.n: got {n_set!r} for 'train {stage}', allowed: 1 (it trains one grounded "

@@ -58,8 +58,8 @@ def check_counts(preset: dict) -> None:
         value = preset["processes"]
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 64:
             raise ConfigError(f"preset.processes: got {value!r}, allowed: an integer in [1, 64] or 'auto'")
-        if preset["processes"] > preset["num_envs"]:
-            raise ConfigError(f"preset.processes: got {preset['processes']}, allowed: 1..{preset['num_envs']} "
+        if value > preset["num_envs"]:
+            raise ConfigError(f"preset.processes: got {value}, allowed: 1..{preset['num_envs']} "
                               "(preset.num_envs) or 'auto'")
     int_in_range("preset.iterations", preset["iterations"], 1, 10_000_000)
     int_in_range("preset.eval_episodes", preset["eval_episodes"], 1, MAX_WORLDS)

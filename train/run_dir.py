@@ -83,13 +83,13 @@ class RunDir:
                 raise ConfigError(f"--resume: --local {local_dir} is not the fold policy {self.path} was trained "
                                   f"over, allowed: {os.path.join(self.path, 'local')}")
 
-    def saved_preset_value(self, key: str):
-        """The value of preset ``key`` (dotted) the run here trained with: its config.json's, :data:`RESUME_DEFAULTS`'
-        for a run saved before the key, None without a config.json."""
+    def saved_preset(self) -> dict:
+        """The preset the run here trained with, as dotted keys (:data:`RESUME_DEFAULTS` filled in for a run saved
+        before a key); empty without a config.json."""
         path = os.path.join(self.path, "config.json")
         if not os.path.isfile(path):
-            return None
-        return _trained_with(read_object(path, "config.json")).get(key)
+            return {}
+        return _trained_with(read_object(path, "config.json"))
 
     def saved_sessions(self, resume: bool) -> list:
         """The sessions config.json recorded before this one (only when resuming; a fresh run has none)."""
