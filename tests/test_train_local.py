@@ -286,3 +286,28 @@ def test_a_local_run_records_the_precision_auto_chose_on_this_cpu(tmp_path):
     train_local(other, device="cpu", overrides=tiny, resume=True)
     assert recorded(other) is (not want)
     assert json.load(open(os.path.join(other, "metrics.json")))["iterations"] == 2
+
+
+def test_keep_validated_writes_each_validated_iterate_as_a_policy_directory(tmp_path):
+    """keep_validated: checkpoints/it_NNNNN/ per validation, loadable as a policy; the last one holds the weights
+    of model.pt (the last iteration's checkpoint, read back into a fresh actor), the first ones other weights."""
+    from tensordict import TensorDict
+
+    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.train.driver import train_local
+
+    out = str(tmp_path / "kv")
+    train_local(out, overrides={"num_envs": 8, "iterations": 3, "eval_every": 1, "eval_episodes": 8,
+                                "stack_validation": 0, "keep_validated": True}, quiet=True)
+    dirs = sorted(os.listdir(os.path.join(out, "checkpoints")))
+    assert dirs == ["it_00001", "it_00002", "it_00003"]
+    last = torch.load(os.path.join(out, "model.pt"), weights_only=False)
+    trainer = PPOTrainer(LocalReachEnv(SnakeSpec(), num_envs=2), load_preset("local")["runner"])
+    trainer.alg.actor.load_state_dict(last["actor_state_dict"])
+    x = torch.randn(4, 30)
+    want = trainer.policy()(TensorDict({"policy": x}, batch_size=[4]))
+    for name in dirs:
+        pol = load_policy_dir(os.path.join(out, "checkpoints", name))
+        meta = json.load(open(os.path.join(out, "checkpoints", name, "metrics.json")))
+        assert pol.stage == "local" and meta["iteration"] == int(name[3:]) and meta["env_steps"] > 0
+        assert torch.allclose(pol.policy(x), want, atol=1e-6) == (name == "it_00003")

@@ -327,6 +327,8 @@ class _Iterations:
             entry.update(stack_success_rate=stack["success_rate"],
                          stack_mean_final_distance_m=stack["mean_final_distance_m"])
         tr.state.history.append(entry)
+        if self.plan.preset.get("keep_validated"):
+            self.plan.run.save_validated(tr, entry)
         best, score = self.s.best, selection_score(entry)
         if self.plan.preset["keep_best"] and score > best[0]:
             tr.save(self.plan.run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best

@@ -11,6 +11,7 @@ PRESET = {
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    "keep_validated": False,  # also write each validated iterate as a policy directory, checkpoints/it_NNNNN/
     "spec": {},  # SnakeSpec overrides: the n-fold snake (default 2 x 6)
     # ReachConfig: the global task, as for the reuse method (the same held-out goals judge both).
     "reach": {},

@@ -19,6 +19,7 @@ PRESET = {
     "eval_every": 10,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    "keep_validated": False,  # also write each validated iterate as a policy directory, checkpoints/it_NNNNN/
     # Validate the starting policy too (iteration 0: theta = 0, the zero-initialised output, is the anchors' prior),
     # so keep_best returns it where training does not beat it on validation: with 2 s per fold theta = 0 is at
     # 96-99 % and training falls below it (validation goals, 8 folds: 95.9 % at iteration 0, 48.1 % at 50;

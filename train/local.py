@@ -11,6 +11,7 @@ PRESET = {
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)
     "eval_episodes": 1000,  # goals per evaluation (validation while training, held-out test at the end)
     "keep_best": True,  # export the policy of the best validation evaluation (model.pt stays the last)
+    "keep_validated": False,  # also write each validated iterate as a policy directory, checkpoints/it_NNNNN/
     # 0: validation is the one fold. N >= 2: each validation also runs the policy at theta = 0 on N folds (the global
     # preset's anchors, taper and episode; validation goals) and keep_best keeps the best of *that*: a fold as good
     # alone as another can stack 10 points worse. Measured (docs/lab/layer2.md §24, CPU, seeds 0 / 1 / 2): the

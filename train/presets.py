@@ -67,6 +67,8 @@ def check_counts(preset: dict) -> None:
     boolean("preset.keep_best", preset["keep_best"])
     if "eval_start" in preset:
         boolean("preset.eval_start", preset["eval_start"])
+    if "keep_validated" in preset:
+        boolean("preset.keep_validated", preset["keep_validated"])
     if "stack_validation" in preset:
         int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
     if "update_threads" in preset and preset["update_threads"] != "auto":

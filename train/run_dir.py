@@ -20,7 +20,7 @@ LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
 #: Preset keys a resume may change: how many more iterations, how often it saves and validates, the update's
 #: threads (none of them changes what the policy learns; the validation history records when each evaluation
 #: ran).
-RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads")
+RESUME_FREE = ("iterations", "runner.save_interval", "eval_every", "update_threads", "keep_validated")
 #: The preset key whose "auto" a run resolves per device and a resume takes from the run (train.presets).
 MIXED_PRECISION = "runner.algorithm.use_mixed_precision"
 #: Preset keys added after runs were saved, with the value those runs trained with: a resume of such a run compares
@@ -43,6 +43,24 @@ class RunDir:
         self.best_checkpoint = os.path.join(path, "model_best.pt")
         self.tensorboard = os.path.join(path, "tb")
         self.policy = os.path.join(path, "policy.pt")
+        self.validated = os.path.join(path, "checkpoints")  # keep_validated: one policy directory per validation
+
+    def validated_dir(self, iteration: int) -> str:
+        """The policy directory of the weights validated at ``iteration`` (the preset's ``keep_validated``)."""
+        return os.path.join(self.validated, f"it_{iteration:05d}")
+
+    def save_validated(self, trainer, entry: dict) -> str:
+        """Write the weights just validated (``entry``: their history entry) as a policy directory of their own,
+        loadable as any other (``eval --policy``, ``train global --local``): policy.pt, this run's spec.json and
+        config.json, and a metrics.json of the iteration, its env steps and its validation. Returns its path."""
+        out = self.validated_dir(entry["iteration"])
+        os.makedirs(out, exist_ok=True)
+        trainer.runner.export_policy_to_jit(out, "policy.pt")
+        for name in ("spec.json", "config.json"):
+            shutil.copyfile(os.path.join(self.path, name), os.path.join(out, name))
+        write_json(os.path.join(out, "metrics.json"), {"iteration": entry["iteration"],
+                                                       "env_steps": entry["env_steps"], "validation": entry})
+        return out
 
     def check_resumable(self) -> None:
         """ConfigError naming --resume unless an earlier run left a checkpoint here."""
