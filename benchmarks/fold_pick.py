@@ -127,9 +127,9 @@ def main(argv=None) -> int:
     data = {"episodes": args.episodes, "goals": args.goals, "folds": args.folds, "device": args.device, "runs": {}}
     if os.path.isfile(args.out):
         old = json.load(open(args.out))
-        if (old.get("episodes"), old.get("goals"), old.get("folds")) != (args.episodes, args.goals, args.folds):
-            raise SystemExit(f"fold_pick.py: --out: {args.out} holds another campaign (episodes / goals / folds "
-                             f"{old.get('episodes')} / {old.get('goals')} / {old.get('folds')}), allowed: its own flags")
+        if (old.get("episodes"), old.get("goals")) != (args.episodes, args.goals):  # judgements are per n
+            raise SystemExit(f"fold_pick.py: --out: {args.out} holds judgements of other goals (--episodes / --goals "
+                             f"{old.get('episodes')} / {old.get('goals')}), allowed: its own")
         data["runs"] = old["runs"]
     if args.jobs > 1:
         merge_runs(data["runs"], run_parts(args, argv))

@@ -21,7 +21,8 @@ def _load(name):
 
 
 @pytest.mark.parametrize("name, argv", [("zero_theta", ["--local", "runs/local"]), ("theta_ablation", ["runs/g"]),
-                                        ("miss_distances", ["--policy", "runs/g"])])
+                                        ("miss_distances", ["--policy", "runs/g"]),
+                                        ("fold_pick", ["--runs", "runs/l", "--out", "x.json"])])
 def test_design_scripts_default_to_the_validation_goals(name, argv):
     mod = _load(name)
     args = mod.build_parser().parse_args(argv)
@@ -51,3 +52,22 @@ def test_miss_summary_counts_near_misses_and_diverged_episodes():
     assert (r["episodes"], r["misses"], r["diverged"]) == (10, 6, 1) and r["success_rate"] == pytest.approx(0.4)
     assert r["misses_within_twice_threshold"] == pytest.approx(0.5)
     assert r["miss_distance_quantiles_m"]["50"] == pytest.approx(0.039)  # of the 5 finite misses
+
+
+def test_fold_pick_judges_each_rule_on_the_half_it_did_not_pick_on():
+    """Two iterates, stacks of 2 and 8 folds, success per (even, odd) half of the goals, worked by hand."""
+    mod = _load("fold_pick")
+    points = [{"iteration": 10, "alone": 0.99, "stack": {"2": [0.9, 0.8], "8": [0.1, 0.2]}},
+              {"iteration": 20, "alone": 0.98, "stack": {"2": [0.7, 0.6], "8": [0.9, 0.1]}}]
+    rep = mod.rule_scores(points, [2, 8])
+    # the 2-fold rule picks 10 on both halves and reads the other half: 8 folds (0.2 + 0.1) / 2
+    assert rep["n=2"]["picked_iterations"] == [10, 10]
+    assert rep["n=2"]["judged"]["8"] == pytest.approx(0.15) and rep["n=2"]["judged"]["2"] == pytest.approx(0.85)
+    # the 8-fold rule picks 20 on the even half and 10 on the odd one; judged on the other half each: 0.1 and
+    # 0.1 (on the same half it would read 0.9 and 0.2)
+    assert rep["n=8"]["picked_iterations"] == [20, 10] and rep["n=8"]["judged"]["8"] == pytest.approx(0.1)
+    assert rep["alone"]["picked_iterations"] == [10, 10]
+    # the mean: 10 scores 0.5 / 0.5, 20 0.8 / 0.35 -> 20, then 10; 2 folds (0.6 + 0.9) / 2, 8 folds 0.1
+    assert rep["mean"]["picked_iterations"] == [20, 10]
+    assert rep["mean"]["judged"]["2"] == pytest.approx(0.75) and rep["mean"]["judged_min"] == pytest.approx(0.1)
+    assert mod.split_folds([2, 3, 4, 6, 8], 2) == [[8], [2, 3, 4, 6]]
