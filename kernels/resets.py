@@ -29,6 +29,7 @@ def world_stream(seed: int, world: int, episode: int) -> wp.uint32:
 def reset_reach_episodes(
     done: wp.array[wp.int32],
     seed: int,
+    first_world: int,
     axes: wp.array[wp.int32],
     link_length: float,
     goal_low: float,
@@ -55,7 +56,8 @@ def reset_reach_episodes(
     prev_action: wp.array[float],
     carrier_wave: wp.array[wp.vec4],
 ):
-    """done [W] -> for each done world: episode += 1, start pose q ~ U[init_low, init_high]^D at rest, and a
+    """done [W] -> for each done world (world first_world + its index in the goal streams of seed): episode += 1,
+    start pose q ~ U[init_low, init_high]^D at rest, and a
     goal at the chain's tip for joint angles ~ U[goal_low, goal_high]^D (D = len(axes), the world's whole
     chain): goal_in_base [W, 1] in the mount frame, goal_world [W] (mount = joint_X_p of the world's root).
     With probability near_fraction the goal is redrawn (up to 16 times) until it lies within near_radius of
@@ -72,7 +74,7 @@ def reset_reach_episodes(
     k = axes.shape[0]
     ep = episode[env] + 1
     episode[env] = ep
-    rng = world_stream(seed, env, ep)
+    rng = world_stream(seed, first_world + env, ep)
     step = wp.transform(wp.vec3(link_length, 0.0, 0.0), wp.quat_identity())
     tries = int(1)
     if near_fraction > 0.0:
@@ -123,6 +125,7 @@ def launch_reset_reach_episodes(
     *,
     done: wp.array,
     seed: int,
+    first_world: int = 0,
     axes: wp.array,
     link_length: float,
     goal_range: tuple[float, float],
@@ -146,7 +149,8 @@ def launch_reset_reach_episodes(
     """Start a new episode in every world whose ``done`` flag is set (one serial chain of len(axes) per world);
     ``near`` = (fraction, radius [m]) of the near-goal curriculum; ``carrier`` = (joints, low, high [rad]) of a
     carrier under the reaching fold and ``motion`` = (amplitude [rad], lowest and highest frequency [Hz]) of its
-    scripted motion, written to ``carrier_wave`` [W*joints] vec4 (needed when joints > 0)."""
+    scripted motion, written to ``carrier_wave`` [W*joints] vec4 (needed when joints > 0). ``first_world``: the
+    index of world 0 in the goal streams of ``seed`` (a slice of a larger batch draws that batch's goals)."""
     device = device or joint_q.device
     if carrier[0] and carrier_wave is not None and carrier_wave.shape[0] < done.shape[0] * carrier[0]:
         raise ValueError(f"launch_reset_reach_episodes: carrier_wave has {carrier_wave.shape[0]} rows, allowed: at "
@@ -161,7 +165,8 @@ def launch_reset_reach_episodes(
     wp.launch(
         reset_reach_episodes,
         dim=done.shape[0],
-        inputs=[done, seed, axes, link_length, *goal_range, *init_range, *near, *carrier, *motion, joint_X_p],
+        inputs=[done, seed, first_world, axes, link_length, *goal_range, *init_range, *near, *carrier, *motion,
+                joint_X_p],
         outputs=[episode, joint_q, joint_qd, command, joint_target, goal_in_base, goal_world, action, prev_action,
                  carrier_wave],
         device=device,

@@ -22,7 +22,8 @@ def _load(name):
 
 @pytest.mark.parametrize("name, argv", [("zero_theta", ["--local", "runs/local"]), ("theta_ablation", ["runs/g"]),
                                         ("miss_distances", ["--policy", "runs/g"]),
-                                        ("fold_pick", ["--runs", "runs/l", "--out", "x.json"])])
+                                        ("fold_pick", ["--runs", "runs/l", "--out", "x.json"]),
+                                        ("eval_processes", ["--local", "runs/l"])])
 def test_design_scripts_default_to_the_validation_goals(name, argv):
     mod = _load(name)
     args = mod.build_parser().parse_args(argv)

@@ -73,3 +73,38 @@ def test_a_stage_trains_on_two_processes(tmp_path, capsys):
     assert m["env_steps"] == 2 * 4 * 24 and m["eval_episodes"] == 4
     assert main([*argv[:-6], "--set", "processes=5"]) == 2
     assert "preset.processes: got 5, allowed: 1..4" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("stage", ["flat", "global"])
+def test_an_evaluation_env_on_two_processes_judges_the_one_process_goals(stage, tiny_local_dir):
+    """An evaluation factory's workers draw slices of one goal stream: run_episodes on 2 processes gives the goals,
+    and the final distances, of the single-process evaluation env (evaluate.run_episodes, a fixed linear policy;
+    layer 2 runs the frozen fold in each worker on its own rows, equal to float rounding)."""
+    from modsnake_warp.envs.stages import build_env
+    from modsnake_warp.evaluate import run_episodes
+    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.train.driver import resolve_preset
+
+    spec = SnakeSpec(n=2)
+    preset = resolve_preset(stage, {})
+    config = {"reach": preset["reach"], **({"reuse": preset["reuse"]} if stage == "global" else {})}
+    local = load_policy_dir(tiny_local_dir) if stage == "global" else None
+    ref = build_env(stage, spec, config, 7, "cpu", 11, local, held_out=True)
+    env = ProcessVecEnv(EnvFactory(stage, spec.to_dict(), config, seed=11, evaluation=True,
+                                   local_dir=tiny_local_dir if local else None), num_envs=7, processes=2)
+    try:
+        w = torch.randn(ref.get_observations()["policy"].shape[1], ref.num_actions,
+                        generator=torch.Generator().manual_seed(1))
+
+        def act(obs):
+            return torch.tanh(obs["policy"] @ w)
+
+        got, want = run_episodes(env, act), run_episodes(ref, act)
+        assert env.cfg == ref.cfg and env.spec == ref.spec
+        assert torch.equal(env.restart()["policy"], ref.restart()["policy"])
+        assert torch.equal(env.goal_in_mount(), ref.goal_in_mount())
+        torch.testing.assert_close(torch.tensor(got["final_distance_m"]), torch.tensor(want["final_distance_m"]),
+                                   atol=1e-5, rtol=0)
+        assert got["success_rate"] == want["success_rate"]
+    finally:
+        env.close()

@@ -60,7 +60,8 @@ def stage_spec(stage: str, preset: dict) -> SnakeSpec:
 def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: str, seed: int, local=None,
              held_out: bool = False, processes: int = 1):
     """The training (or, with ``held_out``, evaluation: no curricula) env of ``stage`` from its resolved config;
-    with ``processes`` > 1 its worlds are split over that many CPU worker processes (a ProcessVecEnv)."""
+    with ``processes`` > 1 its worlds are split over that many CPU worker processes (a ProcessVecEnv; an evaluation
+    env's workers draw one process's goals of ``seed``, so its goals do not depend on ``processes``)."""
     if processes > 1:
         from modsnake_warp.envs.multiproc import EnvFactory, ProcessVecEnv
 
@@ -70,7 +71,8 @@ def make_env(stage: str, spec: SnakeSpec, config: dict, num_envs: int, device: s
         if local is not None and not os.path.isdir(getattr(local, "path", "")):
             raise ConfigError("preset.processes: the worker processes load the local policy from its directory; "
                               "allowed: 1 for a local policy that has none")
-        factory = EnvFactory(stage, spec.to_dict(), config, seed, local_dir=local.path if local is not None else None)
+        factory = EnvFactory(stage, spec.to_dict(), config, seed, local_dir=local.path if local is not None else None,
+                             evaluation=held_out)
         return ProcessVecEnv(factory, num_envs, processes)
     return build_env(stage, spec, config, num_envs, device, seed, local, held_out=held_out)
 
@@ -238,8 +240,10 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
     t_start = time.time()
     env = make_env(stage, spec, config, preset["num_envs"], device, preset["seed"] + RANK_SEED_STRIDE * rank, local,
                    processes=preset["processes"])
+    # the validation worlds split over the same processes (the same goals as in one): on 6-8 folds the
+    # validations were 40-60 % of a layer-2 run in one process (docs/lab/main_job.md)
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
-                        held_out=True) if main else None
+                        held_out=True, processes=_eval_processes(preset)) if main else None
     runner = resolve_models(preset["runner"], stage, spec.k,
                             ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k) if "reuse" in config else 0)
     trainer = PPOTrainer(env, runner, log_dir=run.tensorboard if main else None, device=device,
@@ -275,6 +279,11 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                  f"{run.path}")
     return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best,
                     stack_probe=_stack_probe(plan, device) if main else None)
+
+
+def _eval_processes(preset: dict) -> int:
+    """Worker processes of a run's validation and test envs: the training env's, at most one per goal."""
+    return min(preset["processes"], preset["eval_episodes"])
 
 
 def _stack_probe(plan: StagePlan, device: str):
@@ -373,8 +382,11 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
     trainer.save(run.checkpoint)
     selected = export_selected(trainer, run, s.best[1] if preset["keep_best"] else None)
     test_env = make_env(plan.stage, plan.spec, plan.config, preset["eval_episodes"], device, HELD_OUT_SEED,
-                        plan.local, held_out=True)
+                        plan.local, held_out=True, processes=_eval_processes(preset))
     final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
+    for env in (test_env, s.eval_env):
+        if hasattr(env, "close"):
+            env.close()  # worker processes of a ProcessVecEnv
     s90, t90 = steps_to(st.history, 0.9)
     metrics = {
         "stage": plan.stage,

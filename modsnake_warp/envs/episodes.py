@@ -39,7 +39,8 @@ def start_episodes(env, mask: torch.Tensor, goal_in_mount) -> None:
     goal_range, init_range = goal_and_init_ranges(env.spec, env.cfg)
     carried = env._carrier_joints
     launch_reset_reach_episodes(
-        done=env._done, seed=env.seed, axes=env._axes, link_length=env.spec.link_length, goal_range=goal_range,
+        done=env._done, seed=env.seed, first_world=env.first_world, axes=env._axes,
+        link_length=env.spec.link_length, goal_range=goal_range,
         init_range=init_range, joint_X_p=s.model.joint_X_p, near=(env.cfg.near_goal_fraction, env.cfg.near_goal_radius),
         carrier=(carried, env.spec.target_low, env.spec.target_high),
         motion=(env.cfg.base_motion, *CARRIER_FREQUENCY_RANGE) if carried else (0.0, 0.0, 0.0),
@@ -70,6 +71,9 @@ class ReachEpisodes:
     # A carrier under the reaching fold (envs.carried_reach): its joints and their per-world swing; none here.
     _carrier_joints: int = 0
     _carrier_wave: wp.array | None = None
+    # The index of world 0 in the goal streams of ``seed``: a ProcessVecEnv's evaluation worker holds a slice of
+    # a larger batch and draws that batch's goals (set before restart()); 0 for a whole env.
+    first_world: int = 0
     # Set here: the per-world divergence flags (allocated on the first step) and how many worlds diverged so far.
     _diverged: wp.array | None = None
     _diverged_t: torch.Tensor
