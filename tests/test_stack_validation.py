@@ -82,3 +82,53 @@ def test_the_probe_of_an_absolute_action_fold_runs_it_without_the_taper():
     env = ReuseEnv(spec, fold, task.held_out(), ReuseConfig(taper=0.0), 8, "cpu", seed=VALIDATION_SEED)
     want = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
     assert got["mean_final_distance_m"] == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
+
+
+def test_a_stack_probe_on_two_processes_judges_the_live_actor_as_one_process_does():
+    """The probe's worlds over two CPU workers, the in-training actor sent to them: the same goals' final distances
+    (to float rounding of the fold's batched inference) and success as the probe of one process, for two
+    different actors in a row (the second replaces the first in the workers)."""
+    import torch
+
+    from modsnake_warp import SnakeSpec
+    from modsnake_warp.envs import LocalReachEnv, ReachConfig
+    from modsnake_warp.train.driver import stack_probe
+    from modsnake_warp.train.ppo import PPOTrainer
+    from modsnake_warp.train.presets import load_preset
+
+    fold, reach = SnakeSpec(n=1), ReachConfig()
+    one = stack_probe(fold, reach, 2, 6, "cpu")
+    two = stack_probe(fold, reach, 2, 6, "cpu", processes=2)
+    try:
+        for seed in (0, 1):
+            torch.manual_seed(seed)
+            actor = PPOTrainer(LocalReachEnv(fold, num_envs=2), load_preset("local")["runner"]).policy()
+            with torch.no_grad():
+                for p in actor.parameters():
+                    p.add_(0.3 * torch.randn_like(p))  # an actor that moves the arm, unlike a fresh one
+            a, b = one(actor), two(actor)
+            torch.testing.assert_close(torch.tensor(b["final_distance_m"]), torch.tensor(a["final_distance_m"]),
+                                       atol=1e-5, rtol=0)
+            assert a["success_rate"] == b["success_rate"]
+            if seed == 0:
+                first = a["final_distance_m"]
+        assert first != a["final_distance_m"]  # the second actor was judged, not the first again
+    finally:
+        two.close()
+
+
+def test_evaluations_split_over_processes_on_a_cpu_for_large_goal_sets_only(monkeypatch):
+    from modsnake_warp.train import presets
+
+    monkeypatch.setattr(presets, "usable_cores", lambda: 8)
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    p = {"processes": 1, "eval_episodes": 1000}
+    assert presets.eval_processes(p, "cpu") == presets.AUTO_PROCESSES == 2
+    assert presets.eval_processes({**p, "processes": 4}, "cpu") == 4  # the training env's count, if more
+    assert presets.eval_processes(p, "cuda:0") == 1
+    assert presets.eval_processes({**p, "eval_episodes": presets.SPLIT_EVAL_MIN_EPISODES - 1}, "cpu") == 1
+    monkeypatch.setattr(presets, "usable_cores", lambda: 1)
+    assert presets.eval_processes(p, "cpu") == 1
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setattr(presets, "usable_cores", lambda: 8)
+    assert presets.eval_processes(p, "cpu") == 1

@@ -20,7 +20,15 @@ from modsnake_warp.policy_io import PolicyDir, load_policy_dir
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
-from .presets import check_counts, load_preset, merge, resolve_mixed_precision, resolve_processes, update_threads
+from .presets import (
+    check_counts,
+    eval_processes,
+    load_preset,
+    merge,
+    resolve_mixed_precision,
+    resolve_processes,
+    update_threads,
+)
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, selection_score
 
@@ -243,7 +251,7 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
     # the validation worlds split over the same processes (the same goals as in one): on 6-8 folds the
     # validations were 40-60 % of a layer-2 run in one process (docs/lab/main_job.md)
     eval_env = make_env(stage, spec, config, preset["eval_episodes"], device, VALIDATION_SEED, local,
-                        held_out=True, processes=_eval_processes(preset)) if main else None
+                        held_out=True, processes=eval_processes(preset, device)) if main else None
     runner = resolve_models(preset["runner"], stage, spec.k,
                             ReuseConfig.from_dict(config["reuse"]).theta_per_fold(spec.k) if "reuse" in config else 0)
     trainer = PPOTrainer(env, runner, log_dir=run.tensorboard if main else None, device=device,
@@ -281,28 +289,24 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                     stack_probe=_stack_probe(plan, device) if main else None)
 
 
-def _eval_processes(preset: dict) -> int:
-    """Worker processes of a run's validation and test envs: the training env's, at most one per goal."""
-    return min(preset["processes"], preset["eval_episodes"])
-
-
 def _stack_probe(plan: StagePlan, device: str):
     """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0)."""
     folds = plan.preset.get("stack_validation", 0)
-    return stack_probe(plan.spec, plan.reach, folds, plan.preset["eval_episodes"], device) if folds else None
+    return stack_probe(plan.spec, plan.reach, folds, plan.preset["eval_episodes"], device,
+                       processes=eval_processes(plan.preset, device)) if folds else None
 
 
 def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: int, device: str,
-                seed: int = VALIDATION_SEED):
+                seed: int = VALIDATION_SEED, processes: int = 1):
     """A :class:`~modsnake_warp.envs.stack_probe.StackProbe` of a layer-1 run (its fold ``fold_spec``, its task
     ``reach``): that fold on ``folds`` folds under the default global preset's task (its anchors, taper and
     episode; no taper over an absolute-action fold), ``episodes`` goals of stream ``seed`` (validation by
-    default)."""
+    default), its worlds over ``processes`` CPU workers."""
     from modsnake_warp.envs.stack_probe import StackProbe
 
     glob = resolve_preset("global", {})
     return StackProbe(fold_spec.replace(n=folds), reach, ReachConfig.from_dict(glob["reach"]),
-                      ReuseConfig.from_dict(glob["reuse"]), episodes, device, seed=seed)
+                      ReuseConfig.from_dict(glob["reuse"]), episodes, device, seed=seed, processes=processes)
 
 
 class _Iterations:
@@ -382,9 +386,9 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
     trainer.save(run.checkpoint)
     selected = export_selected(trainer, run, s.best[1] if preset["keep_best"] else None)
     test_env = make_env(plan.stage, plan.spec, plan.config, preset["eval_episodes"], device, HELD_OUT_SEED,
-                        plan.local, held_out=True, processes=_eval_processes(preset))
+                        plan.local, held_out=True, processes=eval_processes(preset, device))
     final = run_episodes(test_env, lambda obs: trainer.policy()(obs))
-    for env in (test_env, s.eval_env):
+    for env in (test_env, s.eval_env, s.stack_probe):
         if hasattr(env, "close"):
             env.close()  # worker processes of a ProcessVecEnv
     s90, t90 = steps_to(st.history, 0.9)

@@ -14,10 +14,12 @@ PRESET = {
     "keep_validated": False,  # also write each validated iterate as a policy directory, checkpoints/it_NNNNN/
     # 0: validation is the one fold. N >= 2: each validation also runs the policy at theta = 0 on N folds (the global
     # preset's anchors, taper and episode; validation goals) and keep_best keeps the best of *that*: a fold as good
-    # alone as another can stack 10 points worse. Measured (docs/lab/layer2.md §24, CPU, seeds 0 / 1 / 2): the
-    # 2-fold theta = 0 held-out 97.2 -> 97.6 %, 93.3 -> 94.8 %, validation 86.0 -> 89.1 %; the fold alone 97.9 ->
-    # 97.2 %, 95.4 -> 95.5 %, validation 97.8 -> 96.7 %. About 2.6 s per validation on 2 CPU cores.
-    "stack_validation": 2,
+    # alone as another can stack 10 points worse. 4, the fold that serves every n: measured (docs/lab/layer2.md §37,
+    # H100, five training seeds, every iterate from 100 on judged at theta = 0 on 2 / 3 / 4 / 6 / 8 folds, picked on
+    # one half of the validation goals and judged on the other), the 4-fold pick gets 90.7 / 97.3 / 99.4 / 94.6 /
+    # 86.6 %, the 2-fold pick 93.3 / 96.2 / 97.9 / 91.7 / 73.9 % (the fold alone: 90.4 / .. / 84.8 % on 8); the
+    # 8-fold layer 2 over the 4-fold pick validated 75.6-98.9 % at 20 iterations, over the 2-fold pick 42.1-90.1 %.
+    "stack_validation": 4,
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.

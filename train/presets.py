@@ -124,6 +124,25 @@ def resolve_processes(preset: dict, device: str, saved=None) -> None:
         preset["processes"] = max(1, min(AUTO_PROCESSES, usable_cores(), preset["num_envs"]))
 
 
+#: Goals from which a run's validation, test and stack-probe envs are split over worker processes: a worker's start
+#: (~6 s on a 2-core CPU: docs/pipeline/eval_processes_2026-12-23.json) pays back on large evaluations only.
+SPLIT_EVAL_MIN_EPISODES = 256
+
+
+def eval_processes(preset: dict, device: str) -> int:
+    """Worker processes of a run's evaluation envs (validation, held-out test, layer 1's stack probe), which judge
+    the goals one process would (each worker its slice of the stream): on a CPU, not under torchrun, for at least
+    :data:`SPLIT_EVAL_MIN_EPISODES` goals, the training env's processes or the usable cores up to
+    :data:`AUTO_PROCESSES`, whichever is more; else 1. Layer 1 trains in one process (its update takes the
+    cores) but validates in two: its evaluations leave a core idle otherwise."""
+    import os
+
+    episodes = preset["eval_episodes"]
+    if not str(device).startswith("cpu") or int(os.getenv("WORLD_SIZE", "1")) > 1 or episodes < SPLIT_EVAL_MIN_EPISODES:
+        return 1
+    return max(1, min(episodes, max(int(preset["processes"]), min(AUTO_PROCESSES, usable_cores()))))
+
+
 def native_bfloat16(device: str) -> bool:
     """Whether "auto" mixed precision takes bfloat16 on ``device``: a CPU that computes it natively (AVX512-BF16 or
     AMX in Linux's /proc/cpuinfo flags; elsewhere autocast emulates it and is slower). A GPU: False, float32, until

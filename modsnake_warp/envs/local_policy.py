@@ -52,3 +52,22 @@ class RandomLocal:
 
     def check_fold_matches(self, spec: SnakeSpec) -> None:
         """Any fold fits an untrained policy of the right size."""
+
+
+class LiveLocal:
+    """The local policy of a layer-1 run while it trains, as a :class:`~modsnake_warp.envs.LocalPolicy`:
+    :attr:`policy` runs the actor set last (an rsl-rl model taking the observation TensorDict)."""
+
+    def __init__(self, reach):
+        self.reach = reach
+        self.actor = None
+
+    def policy(self, x):
+        """Fold actions of fold observations ``x`` [rows, obs_dim] from the current actor."""
+        from tensordict import TensorDict
+
+        assert self.actor is not None, "LiveLocal.actor: unset (StackProbe sets it before each judgement)"
+        return self.actor(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
+
+    def check_fold_matches(self, spec) -> None:
+        """The local stage trains ``spec.fold()`` of this very snake: it always fits."""

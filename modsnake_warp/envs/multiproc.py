@@ -37,6 +37,9 @@ class EnvFactory:
     local_dir: str | None = None
     random_local: bool = False
     evaluation: bool = False
+    # a layer-1 run's live actor as the local policy (envs.stack_probe): its task (a ReachConfig as a dict); the
+    # weights come with each set_local_actor
+    live_reach: dict | None = None
     extra: dict = field(default_factory=dict)
 
     def __call__(self, num_envs: int, rank: int, first_world: int = 0):
@@ -50,6 +53,11 @@ class EnvFactory:
             local = load_policy_dir(self.local_dir, "cpu")
         elif self.random_local:
             local = random_local_policy(spec, "cpu")
+        elif self.live_reach is not None:
+            from .config import ReachConfig
+            from .local_policy import LiveLocal
+
+            local = LiveLocal(ReachConfig.from_dict(self.live_reach))
         if not self.evaluation:
             return build_env(self.stage, spec, self.config, num_envs, "cpu", self.seed + SEED_STRIDE * rank, local)
         env = build_env(self.stage, spec, self.config, num_envs, "cpu", self.seed, local, held_out=True)
@@ -86,6 +94,13 @@ def _worker(factory: EnvFactory, num_envs: int, rank: int, first_world: int, con
                 ended = int(done.sum())
                 # the ended episodes' final distances (evaluate.run_episodes reads them), in world order
                 conn.send(("ok", (log, ended, env.last_final_dist.clone() if ended else None)))
+            elif isinstance(cmd, tuple) and cmd[0] == "set_local_actor":
+                from .local_policy import LiveLocal
+
+                live = LiveLocal(env.local_cfg)  # the fold's task, as the env was built with
+                live.actor = cmd[1]
+                env.local_policy = live.policy
+                conn.send(("ok", None))
             elif cmd == "restart":
                 bufs["obs"].copy_(env.restart()["policy"])
                 bufs["goal"].copy_(env.goal_in_mount())
@@ -167,6 +182,14 @@ class ProcessVecEnv(VecEnv):
     def goal_in_mount(self) -> torch.Tensor:
         """Global goals in the mount (fold 0's base) frame [num_envs, 3] (a copy)."""
         return self._goal.clone()
+
+    def set_local_actor(self, actor) -> None:
+        """Every worker's live local policy (an EnvFactory with ``live_reach``) runs ``actor`` from now on (a
+        copy of the rsl-rl model, sent pickled)."""
+        for c in self._conns:
+            c.send(("set_local_actor", actor))
+        for r in range(len(self._conns)):
+            self._recv(r)
 
     def restart(self) -> TensorDict:
         """Every world back to episode 0 of its goal stream (the same goals as after construction)."""

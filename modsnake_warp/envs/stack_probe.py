@@ -12,26 +12,10 @@ import dataclasses
 
 from ..evaluate import run_episodes
 from .config import ReachConfig, ReuseConfig
+from .local_policy import LiveLocal
 from .reuse import ReuseEnv
 
-
-class LiveLocal:
-    """The local policy of a layer-1 run while it trains, as a :class:`~modsnake_warp.envs.LocalPolicy`:
-    :attr:`policy` runs the actor set last (an rsl-rl model taking the observation TensorDict)."""
-
-    def __init__(self, reach):
-        self.reach = reach
-        self.actor = None
-
-    def policy(self, x):
-        """Fold actions of fold observations ``x`` [rows, obs_dim] from the current actor."""
-        from tensordict import TensorDict
-
-        assert self.actor is not None, "LiveLocal.actor: unset (StackProbe sets it before each judgement)"
-        return self.actor(TensorDict({"policy": x}, batch_size=[x.shape[0]]))
-
-    def check_fold_matches(self, spec) -> None:
-        """The local stage trains ``spec.fold()`` of this very snake: it always fits."""
+__all__ = ["LiveLocal", "StackProbe"]
 
 
 class StackProbe:
@@ -42,19 +26,41 @@ class StackProbe:
     ReuseEnv refuses it there)."""
 
     def __init__(self, spec, local_reach: ReachConfig, reach: ReachConfig, reuse: ReuseConfig, episodes: int,
-                 device: str, seed: int):
+                 device: str, seed: int, processes: int = 1):
         if local_reach.action_mode == "absolute":
             reuse = dataclasses.replace(reuse, taper=0.0)
         self.live = LiveLocal(local_reach)
-        self.env = ReuseEnv(spec, self.live, reach.held_out(), reuse, episodes, device, seed=seed)
+        self.processes = processes
+        if processes > 1:  # the worlds over CPU workers, each judging its slice of the same goals with the actor sent
+            from .multiproc import EnvFactory, ProcessVecEnv
+
+            factory = EnvFactory("global", spec.to_dict(), {"reach": reach.to_dict(), "reuse": reuse.to_dict()}, seed,
+                                 evaluation=True, live_reach=local_reach.to_dict())
+            self.env = ProcessVecEnv(factory, episodes, processes)
+        else:
+            self.env = ReuseEnv(spec, self.live, reach.held_out(), reuse, episodes, device, seed=seed)
 
     def __call__(self, actor) -> dict:
         """run_episodes' result of the in-training ``actor`` (an rsl-rl model taking a TensorDict) at θ = 0."""
+        if self.processes > 1:
+            self.env.set_local_actor(actor)
+            return self._theta0()
         self.live.actor = actor
         return self.judge(self.live.policy)
 
     def judge(self, local_policy) -> dict:
-        """run_episodes' result at θ = 0 with ``local_policy`` (fold observations -> fold actions) on every fold."""
+        """run_episodes' result at θ = 0 with ``local_policy`` (fold observations -> fold actions) on every fold
+        (a probe of one process: the policy runs here)."""
+        if self.processes > 1:
+            raise ValueError("StackProbe.judge: a fixed local policy is judged in one process, allowed: processes=1")
+        self.env.local_policy = local_policy
+        return self._theta0()
+
+    def _theta0(self) -> dict:
         env = self.env
-        env.local_policy = local_policy
         return run_episodes(env, lambda obs: obs["policy"].new_zeros(env.num_envs, env.num_actions))
+
+    def close(self) -> None:
+        """Stop the worker processes (if any)."""
+        if self.processes > 1:
+            self.env.close()
