@@ -106,6 +106,10 @@ def test_a_stack_probe_on_two_processes_judges_the_live_actor_as_one_process_doe
             with torch.no_grad():
                 for p in actor.parameters():
                     p.add_(0.3 * torch.randn_like(p))  # an actor that moves the arm, unlike a fresh one
+            from tensordict import TensorDict
+
+            x = torch.randn(4, 30)  # a forward pass with autograd on, as PPO's update leaves the live model
+            actor(TensorDict({"policy": x}, batch_size=[4]), stochastic_output=True)
             a, b = one(actor), two(actor)
             torch.testing.assert_close(torch.tensor(b["final_distance_m"]), torch.tensor(a["final_distance_m"]),
                                        atol=1e-5, rtol=0)
@@ -132,3 +136,17 @@ def test_evaluations_split_over_processes_on_a_cpu_for_large_goal_sets_only(monk
     monkeypatch.setenv("WORLD_SIZE", "2")
     monkeypatch.setattr(presets, "usable_cores", lambda: 8)
     assert presets.eval_processes(p, "cpu") == 1
+
+
+def test_a_layer1_run_validates_on_two_processes_end_to_end(tmp_path):
+    """A run whose evaluations are large enough to split (SPLIT_EVAL_MIN_EPISODES goals) trains, validates its fold
+    and its stack on two CPU workers with the live actor of each iteration, and finishes."""
+    from modsnake_warp.train.driver import train_local
+    from modsnake_warp.train.presets import SPLIT_EVAL_MIN_EPISODES, eval_processes
+
+    over = {"num_envs": 8, "eval_every": 1, "eval_episodes": SPLIT_EVAL_MIN_EPISODES, "stack_validation": 2}
+    assert eval_processes({**over, "processes": 1}, "cpu") == 2 or os.cpu_count() == 1
+    m = train_local(str(tmp_path / "l"), overrides=over, iterations=2, quiet=True)
+    assert [h["iteration"] for h in m["history"]] == [1, 2]
+    assert all(0.0 <= h["stack_success_rate"] <= 1.0 for h in m["history"])
+    assert m["eval_episodes"] == SPLIT_EVAL_MIN_EPISODES

@@ -95,11 +95,7 @@ def _worker(factory: EnvFactory, num_envs: int, rank: int, first_world: int, con
                 # the ended episodes' final distances (evaluate.run_episodes reads them), in world order
                 conn.send(("ok", (log, ended, env.last_final_dist.clone() if ended else None)))
             elif isinstance(cmd, tuple) and cmd[0] == "set_local_actor":
-                from .local_policy import LiveLocal
-
-                live = LiveLocal(env.local_cfg)  # the fold's task, as the env was built with
-                live.actor = cmd[1]
-                env.local_policy = live.policy
+                env.local_policy = cmd[1]  # fold observations [rows, obs_dim] -> fold actions
                 conn.send(("ok", None))
             elif cmd == "restart":
                 bufs["obs"].copy_(env.restart()["policy"])
@@ -184,8 +180,9 @@ class ProcessVecEnv(VecEnv):
         return self._goal.clone()
 
     def set_local_actor(self, actor) -> None:
-        """Every worker's live local policy (an EnvFactory with ``live_reach``) runs ``actor`` from now on (a
-        copy of the rsl-rl model, sent pickled)."""
+        """Every worker's local policy (an EnvFactory with ``live_reach``) is ``actor`` from now on: a picklable
+        module of fold observations [rows, obs_dim] -> fold actions, sent to each (envs.stack_probe sends rsl-rl's
+        export copy of the live model)."""
         for c in self._conns:
             c.send(("set_local_actor", actor))
         for r in range(len(self._conns)):

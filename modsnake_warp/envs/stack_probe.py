@@ -43,7 +43,9 @@ class StackProbe:
     def __call__(self, actor) -> dict:
         """run_episodes' result of the in-training ``actor`` (an rsl-rl model taking a TensorDict) at θ = 0."""
         if self.processes > 1:
-            self.env.set_local_actor(actor)
+            # rsl-rl's export copy (normalizer and MLP, deterministic output): the live model holds the last
+            # update's non-leaf tensors, which cannot cross a process boundary
+            self.env.set_local_actor(actor.as_jit() if hasattr(actor, "as_jit") else actor)
             return self._theta0()
         self.live.actor = actor
         return self.judge(self.live.policy)
