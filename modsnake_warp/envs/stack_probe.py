@@ -13,6 +13,7 @@ import dataclasses
 from ..evaluate import run_episodes
 from .config import ReachConfig, ReuseConfig
 from .local_policy import LiveLocal
+from .multiproc import EnvFactory, ProcessVecEnv
 from .reuse import ReuseEnv
 
 __all__ = ["LiveLocal", "StackProbe"]
@@ -30,22 +31,28 @@ class StackProbe:
         if local_reach.action_mode == "absolute":
             reuse = dataclasses.replace(reuse, taper=0.0)
         self.live = LiveLocal(local_reach)
-        self.processes = processes
+        self._one: ReuseEnv | None = None
+        self._split: ProcessVecEnv | None = None
         if processes > 1:  # the worlds over CPU workers, each judging its slice of the same goals with the actor sent
-            from .multiproc import EnvFactory, ProcessVecEnv
-
             factory = EnvFactory("global", spec.to_dict(), {"reach": reach.to_dict(), "reuse": reuse.to_dict()}, seed,
                                  evaluation=True, live_reach=local_reach.to_dict())
-            self.env = ProcessVecEnv(factory, episodes, processes)
+            self._split = ProcessVecEnv(factory, episodes, processes)
         else:
-            self.env = ReuseEnv(spec, self.live, reach.held_out(), reuse, episodes, device, seed=seed)
+            self._one = ReuseEnv(spec, self.live, reach.held_out(), reuse, episodes, device, seed=seed)
+
+    @property
+    def env(self) -> ReuseEnv | ProcessVecEnv:
+        """The θ = 0 env the probe judges on (one process's ReuseEnv, or its worlds over worker processes)."""
+        env = self._one or self._split
+        assert env is not None
+        return env
 
     def __call__(self, actor) -> dict:
         """run_episodes' result of the in-training ``actor`` (an rsl-rl model taking a TensorDict) at θ = 0."""
-        if self.processes > 1:
+        if self._split is not None:
             # rsl-rl's export copy (normalizer and MLP, deterministic output): the live model holds the last
             # update's non-leaf tensors, which cannot cross a process boundary
-            self.env.set_local_actor(actor.as_jit() if hasattr(actor, "as_jit") else actor)
+            self._split.set_local_actor(actor.as_jit() if hasattr(actor, "as_jit") else actor)
             return self._theta0()
         self.live.actor = actor
         return self.judge(self.live.policy)
@@ -53,9 +60,9 @@ class StackProbe:
     def judge(self, local_policy) -> dict:
         """run_episodes' result at θ = 0 with ``local_policy`` (fold observations -> fold actions) on every fold
         (a probe of one process: the policy runs here)."""
-        if self.processes > 1:
+        if self._one is None:
             raise ValueError("StackProbe.judge: a fixed local policy is judged in one process, allowed: processes=1")
-        self.env.local_policy = local_policy
+        self._one.local_policy = local_policy
         return self._theta0()
 
     def _theta0(self) -> dict:
@@ -64,5 +71,5 @@ class StackProbe:
 
     def close(self) -> None:
         """Stop the worker processes (if any)."""
-        if self.processes > 1:
-            self.env.close()
+        if self._split is not None:
+            self._split.close()
