@@ -13,7 +13,6 @@ workers draw the goals one process draws.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -39,7 +38,7 @@ def main(argv=None) -> int:
     import torch
 
     from modsnake_warp.evaluate import run_episodes
-    from modsnake_warp.policy_io import load_policy_dir
+    from modsnake_warp.policy_io import load_policy_dir, write_json
     from modsnake_warp.runtime import setup_runtime
     from modsnake_warp.train.driver import make_env, resolve_preset, stage_spec
 
@@ -69,9 +68,7 @@ def main(argv=None) -> int:
     out = {"command": "python benchmarks/eval_processes.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "local": args.local, "goals": args.goals, "cpu_cores": os.cpu_count(), "rows": rows}
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(out, f, indent=2)
-            f.write("\n")
+        write_json(args.out, out)
     return 0
 
 

@@ -24,7 +24,7 @@ import sys
 import time
 
 from modsnake_warp.evaluate import add_goals_flag, goal_seed
-from modsnake_warp.policy_io import load_policy_dir, write_json
+from modsnake_warp.policy_io import load_policy_dir, read_object, write_json
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -137,6 +137,15 @@ def main(argv=None) -> int:
     dirs = {run: [d for d in iterates(run) if int(os.path.basename(d)[3:]) >= args.from_iteration]
             for run in args.runs}
     first = load_policy_dir(dirs[args.runs[0]][0], args.device, "--runs")
+    loaded: dict = {}  # it_dir -> (policy, metrics.json), each read once for every n that judges it
+
+    def load(it_dir: str):
+        if it_dir not in loaded:
+            pol = load_policy_dir(it_dir, args.device, "--runs")
+            pol.check_fold_matches(first.spec)
+            loaded[it_dir] = pol, read_object(os.path.join(it_dir, "metrics.json"), "metrics.json")
+        return loaded[it_dir]
+
     for n in args.folds:  # one probe per n (building its worlds is the slow part), every iterate judged on it
         probe = None
         for run, its in dirs.items():
@@ -144,13 +153,11 @@ def main(argv=None) -> int:
                 rec = data["runs"].setdefault(run, {}).setdefault(os.path.basename(it_dir), {})
                 if str(n) in rec.get("stack", {}):
                     continue
-                pol = load_policy_dir(it_dir, args.device, "--runs")
-                pol.check_fold_matches(first.spec)
+                pol, meta = load(it_dir)
                 if probe is None:
                     probe = stack_probe(first.spec, first.reach, n, args.episodes, args.device, goal_seed(args.goals))
                 t0 = time.time()
                 res = probe.judge(pol.policy)
-                meta = json.load(open(os.path.join(it_dir, "metrics.json")))
                 rec["iteration"] = meta["iteration"]
                 rec["env_steps"] = meta["env_steps"]
                 rec["alone"] = meta["validation"]["success_rate"]

@@ -112,16 +112,22 @@ def resolve_processes(preset: dict, device: str, saved=None) -> None:
     """A preset with processes "auto" made an int in place (before a run records it): ``saved`` (the value a resumed
     run trained with) when given; else 1 off the CPU (one process drives a GPU) and under torchrun (a rank is a
     process already); else the usable cores, at most :data:`AUTO_PROCESSES` and the worlds."""
-    import os
-
     if preset.get("processes") != "auto":
         return
     if saved is not None:
         preset["processes"] = int(saved)
-    elif not str(device).startswith("cpu") or int(os.getenv("WORLD_SIZE", "1")) > 1:
+    elif _one_process_per_rank(device):
         preset["processes"] = 1
     else:
         preset["processes"] = max(1, min(AUTO_PROCESSES, usable_cores(), preset["num_envs"]))
+
+
+def _one_process_per_rank(device: str) -> bool:
+    """Whether a run's envs stay in its own process: off the CPU (one process drives a GPU) and under torchrun (a
+    rank is a process already)."""
+    import os
+
+    return not str(device).startswith("cpu") or int(os.getenv("WORLD_SIZE", "1")) > 1
 
 
 #: Goals from which a run's validation, test and stack-probe envs are split over worker processes: a worker's start
@@ -135,10 +141,8 @@ def eval_processes(preset: dict, device: str) -> int:
     :data:`SPLIT_EVAL_MIN_EPISODES` goals, the training env's processes or the usable cores up to
     :data:`AUTO_PROCESSES`, whichever is more; else 1. Layer 1 trains in one process (its update takes the
     cores) but validates in two: its evaluations leave a core idle otherwise."""
-    import os
-
     episodes = preset["eval_episodes"]
-    if not str(device).startswith("cpu") or int(os.getenv("WORLD_SIZE", "1")) > 1 or episodes < SPLIT_EVAL_MIN_EPISODES:
+    if _one_process_per_rank(device) or episodes < SPLIT_EVAL_MIN_EPISODES:
         return 1
     return max(1, min(episodes, max(int(preset["processes"]), min(AUTO_PROCESSES, usable_cores()))))
 
