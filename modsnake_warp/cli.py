@@ -81,8 +81,8 @@ def cmd_pipeline(args) -> int:
     overrides = dict(QUICK) if args.quick else {}
     local_dir, global_dir = os.path.join(out, "local"), os.path.join(out, "global")
     # layer 1 keeps the iterate whose stack at theta = 0 validates best: of the snake it will serve, and of at least
-    # the local preset's 4 folds, so that the default fold serves every n (a 2-fold pick stacked 13 points worse on 8
-    # folds: docs/lab/layer2.md §37; docs/lab/comparison.md §34)
+    # the local preset's 8 folds, so that the default fold serves every n (a 2-fold pick stacked 13 points worse on 8
+    # folds, a 4-fold pick 2-10: docs/lab/layer2.md §37-38; docs/lab/comparison.md §34)
     from .train.presets import load_preset
 
     local_overrides = {**overrides, "stack_validation": max(args.folds, load_preset("local")["stack_validation"])}
@@ -198,7 +198,7 @@ def _add_pipeline_command(sub) -> None:
     pipe.add_argument("--seed", type=seed_int("--seed"), default=None, help="training seed (default: the preset's)")
     pipe.add_argument("--folds", type=positive_int("--folds"), default=2,
                       help="folds n of the snake layer 2 reuses the fold policy on; layer 1 keeps the iterate "
-                           "whose stack of max(n, 4) folds at theta = 0 validates best (default 2)")
+                           "whose stack of max(n, 8) folds at theta = 0 validates best (default 2)")
     pipe.add_argument("--force", action="store_true", help="replace the policies a finished pipeline left in OUT")
     pipe.set_defaults(func=cmd_pipeline)
 

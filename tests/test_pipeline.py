@@ -21,8 +21,8 @@ def test_pipeline_quick_end_to_end(tmp_path, capsys):
     with open(os.path.join(out, "local", "spec.json")) as f:
         assert json.load(f)["n"] == 1  # layer 1 is always one fold
     with open(os.path.join(out, "local", "config.json")) as f:
-        # ... kept by a stack of at least the local preset's 4 folds (the one fold for every n), or of the snake's
-        assert json.load(f)["preset"]["stack_validation"] == 4
+        # ... kept by a stack of at least the local preset's 8 folds (the one fold for every n), or of the snake's
+        assert json.load(f)["preset"]["stack_validation"] == 8
 
 
 def test_pipeline_folds_must_be_positive(capsys):

@@ -10,10 +10,12 @@ from modsnake_warp.validate import ConfigError
 TINY = {"num_envs": 16, "eval_every": 1, "eval_episodes": 16}
 
 
-def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stack_episodes, goals", [(None, 16), (8, 8), (64, 16)])
+def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkeypatch, stack_episodes, goals):
     """The stack's success is rigged so that iteration 2 of 3 stacks best (the one-fold validation is 0 % at every
     iteration): that iteration must be exported, and the stack it was judged on must be the exported policy's
-    θ = 0 episodes on the 2-fold snake, recomputed here with a ReuseEnv of its own."""
+    θ = 0 episodes on the 2-fold snake, recomputed here with a ReuseEnv of its own on the first
+    ``stack_validation_episodes`` validation goals (all 16 for None, at most eval_episodes)."""
     import torch
 
     from modsnake_warp.envs import ReachConfig, ReuseConfig, ReuseEnv
@@ -30,7 +32,8 @@ def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkey
 
     monkeypatch.setattr(StackProbe, "__call__", call)
     out = str(tmp_path / "local")
-    m = train_local(out, overrides={**TINY, "stack_validation": 2}, iterations=3, quiet=True)
+    over = {**TINY, "stack_validation": 2, "stack_validation_episodes": stack_episodes}
+    m = train_local(out, overrides=over, iterations=3, quiet=True)
     assert m["selected_iteration"] == 2 and m["selected_by"] == "stack_validation (2 folds)"
     assert [h["stack_success_rate"] for h in m["history"]] == [0.1, 0.9, 0.5]
     assert json.load(open(os.path.join(out, "metrics.json")))["selected_iteration"] == 2
@@ -38,7 +41,7 @@ def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkey
     local = load_policy_dir(out)
     glob = resolve_preset("global", {})
     env = ReuseEnv(local.spec.replace(n=2), local, ReachConfig.from_dict(glob["reach"]).held_out(),
-                   ReuseConfig.from_dict(glob["reuse"]), 16, "cpu", seed=VALIDATION_SEED)
+                   ReuseConfig.from_dict(glob["reuse"]), goals, "cpu", seed=VALIDATION_SEED)
     want = run_episodes(env, lambda obs: torch.zeros(env.num_envs, env.num_actions))
     got = m["history"][1]["stack_mean_final_distance_m"]
     assert got == pytest.approx(want["mean_final_distance_m"], rel=1e-6)
@@ -58,6 +61,8 @@ def test_stack_validation_refuses_what_it_cannot_run(tmp_path):
 
     with pytest.raises(ConfigError, match=r"preset.stack_validation: got 65, allowed: an integer in \[0, 64\]"):
         train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation": 65}, iterations=1, quiet=True)
+    with pytest.raises(ConfigError, match=r"preset.stack_validation_episodes: got 0, allowed: an integer in \[1, "):
+        train_local(str(tmp_path / "c"), overrides={**TINY, "stack_validation_episodes": 0}, iterations=1, quiet=True)
     with pytest.raises(ConfigError, match=r"preset: unknown key 'stack_validation'"):
         train_global(str(tmp_path / "b"), str(tmp_path / "a"), overrides={"stack_validation": 2}, quiet=True)
 
@@ -150,3 +155,13 @@ def test_a_layer1_run_validates_on_two_processes_end_to_end(tmp_path):
     assert [h["iteration"] for h in m["history"]] == [1, 2]
     assert all(0.0 <= h["stack_success_rate"] <= 1.0 for h in m["history"])
     assert m["eval_episodes"] == SPLIT_EVAL_MIN_EPISODES
+
+
+def test_a_layer1_run_saved_before_stack_validation_episodes_resumes_as_it_probed():
+    """A saved layer-1 preset without the key probed every validation goal (None); other stages never had it."""
+    from modsnake_warp.train.run_dir import _trained_with
+
+    assert _trained_with({"preset": {"stack_validation": 4}})["stack_validation_episodes"] is None
+    assert _trained_with({"preset": {"stack_validation": 8, "stack_validation_episodes": 500}})[
+        "stack_validation_episodes"] == 500
+    assert "stack_validation_episodes" not in _trained_with({"preset": {"iterations": 3}})

@@ -292,8 +292,13 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
 def _stack_probe(plan: StagePlan, device: str):
     """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0)."""
     folds = plan.preset.get("stack_validation", 0)
-    return stack_probe(plan.spec, plan.reach, folds, plan.preset["eval_episodes"], device,
-                       processes=eval_processes(plan.preset, device)) if folds else None
+    if not folds:
+        return None
+    episodes = plan.preset["eval_episodes"]  # the first stack_validation_episodes of them (None: all)
+    if plan.preset.get("stack_validation_episodes") is not None:
+        episodes = min(episodes, plan.preset["stack_validation_episodes"])
+    return stack_probe(plan.spec, plan.reach, folds, episodes, device,
+                       processes=eval_processes({**plan.preset, "eval_episodes": episodes}, device))
 
 
 def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: int, device: str,

@@ -14,12 +14,17 @@ PRESET = {
     "keep_validated": False,  # also write each validated iterate as a policy directory, checkpoints/it_NNNNN/
     # 0: validation is the one fold. N >= 2: each validation also runs the policy at theta = 0 on N folds (the global
     # preset's anchors, taper and episode; validation goals) and keep_best keeps the best of *that*: a fold as good
-    # alone as another can stack 10 points worse. 4, the fold that serves every n: measured (docs/lab/layer2.md §37,
-    # H100, five training seeds, every iterate from 100 on judged at theta = 0 on 2 / 3 / 4 / 6 / 8 folds, picked on
-    # one half of the validation goals and judged on the other), the 4-fold pick gets 90.7 / 97.3 / 99.4 / 94.6 /
-    # 86.6 %, the 2-fold pick 93.3 / 96.2 / 97.9 / 91.7 / 73.9 % (the fold alone: 90.4 / .. / 84.8 % on 8); the
-    # 8-fold layer 2 over the 4-fold pick validated 75.6-98.9 % at 20 iterations, over the 2-fold pick 42.1-90.1 %.
-    "stack_validation": 4,
+    # alone as another can stack 10 points worse. 8, the fold that serves every n: measured (docs/lab/layer2.md
+    # §37-38, every iterate from 100 on judged at theta = 0, picked on one half of 1000 validation goals (500) and
+    # judged on the other), five float32 training seeds on an H100, 2 / 3 / 4 / 6 / 8 folds: the 8-fold pick 91.0 /
+    # 97.4 / 99.4 / 95.3 / 88.5 %, the 4-fold pick 90.7 / 97.3 / 99.4 / 94.6 / 86.6 %, the 2-fold pick 93.3 / 96.2 /
+    # 97.9 / 91.7 / 73.9 %; three float32 seeds on a 2-core CPU, 2 / 4 / 8 folds: the 8-fold pick 92.9 / 98.9 /
+    # 93.1 %, the 4-fold pick 92.8 / 99.1 / 83.5 % (its stacks saturate at 97.6-100 % on 4 folds; one seed's 4-fold
+    # pick stacked 62 % on 8 folds, its other iterates 80-90 %).
+    "stack_validation": 8,
+    # goals of that probe: the first N of the validation goals (at most eval_episodes; None: all of them). 500, the
+    # half the rules above picked on: an 8-fold probe of 500 goals costs ~28 s on two CPU processes (1000: ~56 s).
+    "stack_validation_episodes": 500,
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.

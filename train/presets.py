@@ -71,6 +71,8 @@ def check_counts(preset: dict) -> None:
         boolean("preset.keep_validated", preset["keep_validated"])
     if "stack_validation" in preset:
         int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
+    if preset.get("stack_validation_episodes") is not None:
+        int_in_range("preset.stack_validation_episodes", preset["stack_validation_episodes"], 1, MAX_WORLDS)
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:

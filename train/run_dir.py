@@ -188,7 +188,10 @@ class RunDir:
 def _trained_with(config: dict) -> dict:
     """A saved run's config.json ``config`` as the flat preset it trained with (dotted keys), :data:`RESUME_DEFAULTS`
     filled in for keys added after it was saved."""
-    return {**RESUME_DEFAULTS, **_flat(config.get("preset", {}))}
+    saved = {**RESUME_DEFAULTS, **_flat(config.get("preset", {}))}
+    if "stack_validation" in saved:  # a layer-1 run saved before stack_validation_episodes probed every goal
+        saved.setdefault("stack_validation_episodes", None)
+    return saved
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

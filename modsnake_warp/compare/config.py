@@ -211,7 +211,8 @@ def _layer1_overrides(cfg: CompareConfig) -> dict:
     # float32 as every other method's update (the local preset's "auto" bfloat16 is measured for layer 1 alone, not
     # for flat PPO), so the methods share their numerics and finished runs read back as they trained
     float32 = {"algorithm": {"use_mixed_precision": False}}
-    return {**_local_overrides(cfg), "stack_validation": folds, "runner": float32}
+    # the probe on every validation goal, as before stack_validation_episodes: finished comparisons stay comparable
+    return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None, "runner": float32}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
