@@ -61,7 +61,8 @@ def test_stack_validation_refuses_what_it_cannot_run(tmp_path):
 
     with pytest.raises(ConfigError, match=r"preset.stack_validation: got 65, allowed: an integer in \[0, 64\]"):
         train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation": 65}, iterations=1, quiet=True)
-    with pytest.raises(ConfigError, match=r"preset.stack_validation_episodes: got 0, allowed: an integer in \[1, "):
+    with pytest.raises(ConfigError, match=r"preset.stack_validation_episodes: got 0, allowed: an integer in "
+                                          r"\[1, 1048576\] or null"):
         train_local(str(tmp_path / "c"), overrides={**TINY, "stack_validation_episodes": 0}, iterations=1, quiet=True)
     with pytest.raises(ConfigError, match=r"preset: unknown key 'stack_validation'"):
         train_global(str(tmp_path / "b"), str(tmp_path / "a"), overrides={"stack_validation": 2}, quiet=True)

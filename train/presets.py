@@ -71,8 +71,11 @@ def check_counts(preset: dict) -> None:
         boolean("preset.keep_validated", preset["keep_validated"])
     if "stack_validation" in preset:
         int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
-    if preset.get("stack_validation_episodes") is not None:
-        int_in_range("preset.stack_validation_episodes", preset["stack_validation_episodes"], 1, MAX_WORLDS)
+    episodes = preset.get("stack_validation_episodes")
+    if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int)
+                                 or not 1 <= episodes <= MAX_WORLDS):
+        raise ConfigError(f"preset.stack_validation_episodes: got {episodes!r}, allowed: an integer in "
+                          f"[1, {MAX_WORLDS}] or null (every validation goal)")
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:
