@@ -111,3 +111,28 @@ def test_plain_mujoco_mjcf_is_the_newton_model_joint_by_joint(variant):
     np.testing.assert_allclose(m.body_mass[1:], model.body_mass.numpy(), rtol=1e-5)
     newton_principal = np.sort(np.linalg.eigvalsh(model.body_inertia.numpy().astype(np.float64)), axis=1)
     np.testing.assert_allclose(np.sort(m.body_inertia[1:], axis=1), newton_principal, rtol=1e-4)
+
+
+def test_sim_split_over_processes_steps_the_same_worlds_as_one_sim():
+    """The two-process sim bench steps what one Sim of all the worlds steps: each process its slice of the worlds
+    and of the targets, in order (5 worlds over 2 processes: slices of 3 and 2)."""
+    from modsnake_warp.bench.mujoco_ref import random_targets
+    from modsnake_warp.bench.process_sim import split_sim_run
+    from modsnake_warp.sim import Sim
+
+    spec = SnakeSpec.variant("servo", n=2)
+    W, steps = 5, 12
+    sim = Sim(spec, W, "cpu")
+    sim.command.copy_(torch.as_tensor(random_targets(spec, W, 3), dtype=sim.command.dtype))
+    for _ in range(steps):
+        sim.step()
+    res = split_sim_run(spec, W, 2, steps=steps, seed=3)
+    assert res["processes"] == 2 and res["worlds"] == W and res["control_steps_per_s"] > 0
+    assert np.abs(sim.joint_q.numpy()).max() > 0.05  # the worlds moved
+    np.testing.assert_allclose(res["joint_q"], sim.joint_q.numpy(), rtol=0, atol=1e-6)
+
+
+def test_sim_split_rejects_more_processes_than_worlds(capsys):
+    assert main(["bench", "--envs", "sim", "--worlds", "2", "--processes", "3", "--solvers", "chain", "--no-mujoco",
+                 "--no-training", "--no-profile", "--seconds", "0.05"]) == 2
+    assert "--processes: got 3 for 2 worlds, allowed: 1..2" in capsys.readouterr().err

@@ -19,6 +19,7 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
     """Measure everything `modsnake bench` reports; returns one JSON-ready dict (``on_point(partial)`` is
     called after every measurement, so a long run that is cut off keeps what it measured)."""
     from .envs import env_rate, fold_kernels_vs_torch, make_bench_env, training_rate
+    from .process_sim import split_sim_run
     from .timing import device_sync, metadata
 
     sync = device_sync(device)
@@ -37,11 +38,16 @@ def run_bench(device: str, worlds, solvers, envs, seconds: float, mujoco_ref: bo
         spec = base.replace(solver=solver)
         for w in worlds:
             for kind in envs:
-                for procs in processes if kind != "sim" else (1,):
+                for procs in processes:
                     say(f"[bench] {kind:5s} {solver} {w} worlds on {device}, {procs} process(es) ...")
-                    obj = make_bench_env(kind, spec, w, device, processes=procs)
-                    row = {"kind": kind, "solver": solver, "worlds": w, "processes": procs,
-                           "control_steps_per_s": env_rate(obj, seconds, sync)}
+                    row = {"kind": kind, "solver": solver, "worlds": w, "processes": procs}
+                    if kind == "sim" and procs > 1:  # one Sim per core, all timed over one window
+                        obj = None
+                        row["control_steps_per_s"] = split_sim_run(spec, w, procs,
+                                                                   seconds=seconds)["control_steps_per_s"]
+                    else:
+                        obj = make_bench_env(kind, spec, w, device, processes=procs)
+                        row["control_steps_per_s"] = env_rate(obj, seconds, sync)
                     close = getattr(obj, "close", None)
                     if close is not None:  # a ProcessVecEnv's workers
                         close()
@@ -123,6 +129,9 @@ def cmd_bench(args) -> int:
     processes = args.processes or ([1, 2] if device == "cpu" and (os.cpu_count() or 1) >= 2 else [1])
     if device != "cpu" and max(processes) > 1:
         raise ConfigError(f"--processes: got {processes} on {device}, allowed: 1 off the CPU")
+    if max(processes) > min(args.worlds):  # every process steps at least one world
+        raise ConfigError(f"--processes: got {max(processes)} for {min(args.worlds)} worlds, "
+                          f"allowed: 1..{min(args.worlds)}")
     say = (lambda *a: None) if args.json else (lambda *a: print(*a, file=sys.stderr, flush=True))
     from ..policy_io import write_json
 
@@ -154,7 +163,8 @@ def add_bench_command(sub) -> None:
     b.add_argument("--envs", nargs="*", default=list(ENV_KINDS), help=f"any of {' '.join(ENV_KINDS)} (default all)")
     b.add_argument("--folds", type=positive_int("--folds"), default=2, help="n of the snake (default 2)")
     b.add_argument("--processes", type=positive_int("--processes"), nargs="+", default=None,
-                   help="worker-process counts for the envs (CPU; default 1 2 on a machine with 2+ cores)")
+                   help="process counts for the sim and the envs (CPU: each process steps its share of the worlds on one core; "
+                        "default 1 2 on a machine with 2+ cores)")
     b.add_argument("--seconds", type=float, default=2.0, help="timed seconds per point (default 2)")
     b.add_argument("--no-mujoco", action="store_true", help="skip the plain MuJoCo reference (CPU only anyway)")
     b.add_argument("--no-training", action="store_true", help="skip the training-throughput runs")
