@@ -101,10 +101,16 @@ def split_sim_run(spec, worlds: int, processes: int, *, seconds: float | None = 
                 rank, err, count, elapsed, q = queue.get(timeout=1.0)
             except queue_mod.Empty:
                 dead = [r for r, p in enumerate(procs) if r not in results and p.exitcode is not None]
-                if dead or time.monotonic() > deadline:  # a worker that died before it could say why
-                    raise RuntimeError(f"split_sim_run: worker {dead[0] if dead else '?'} "
-                                       f"{'exited with code ' + str(procs[dead[0]].exitcode) if dead else 'timed out'}")
-                continue
+                if dead:  # its result may still be in the pipe: one last wait before calling it lost
+                    try:
+                        rank, err, count, elapsed, q = queue.get(timeout=5.0)
+                    except queue_mod.Empty:
+                        raise RuntimeError(f"split_sim_run: worker {dead[0]} exited with code "
+                                           f"{procs[dead[0]].exitcode} before it reported") from None
+                elif time.monotonic() > deadline:
+                    raise RuntimeError("split_sim_run: the workers did not report in time") from None
+                else:
+                    continue
             if err is not None:
                 raise RuntimeError(f"split_sim_run: worker {rank} failed: {err}")
             results[rank] = (count, elapsed, q)
