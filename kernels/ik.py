@@ -34,31 +34,25 @@ def chain_tip(q: wp.array[float], q0: int, axes: wp.array[wp.int32], step: wp.tr
 
 
 @wp.func
-def jacobian_column(L: wp.transform, axis_code: int, p_tip: wp.vec3):
-    """L a link frame (mount frame), p_tip the tip -> the tip position's Jacobian column of that link's joint."""
-    return wp.cross(wp.transform_vector(L, axis_vector(axis_code)), p_tip - wp.transform_get_translation(L))
-
-
-@wp.func
-def fold_chord_tip(q: wp.array[float], j0: int, T: wp.transform, axes: wp.array[wp.int32], a0: int, k: int,
-                   step: wp.transform):
-    """T the frame fold's first joint sits in, q[j0 : j0 + k] its angles -> the fold's tip (the frame of T)."""
-    for m in range(k):
-        T = joint_frame(T, axes[a0 + m], q[j0 + m]) * step
-    return wp.transform_get_translation(T)
-
-
-@wp.func
-def chord_push(L: wp.transform, axis_code: int, base: wp.vec3, fold_tip: wp.vec3, chord: float, chord_gain: float):
-    """-chord_gain * (|c| - chord) * d|c|/dq_j for the joint of link frame L inside a fold whose base is ``base`` and
-    tip ``fold_tip`` (c = fold_tip - base): the gradient step of (|c| - chord)^2 / 2 on that joint. Joints below
-    the fold move its base and tip rigidly together, so only the fold's own joints change |c|."""
+def chord_push(axis_w: wp.vec3, pivot: wp.vec3, base: wp.vec3, fold_tip: wp.vec3, chord: float, chord_gain: float):
+    """-chord_gain * (|c| - chord) * d|c|/dq_j for the joint of world axis ``axis_w`` at ``pivot`` inside a fold whose
+    base is ``base`` and tip ``fold_tip`` (c = fold_tip - base): the gradient step of (|c| - chord)^2 / 2 on that
+    joint. Joints below the fold move its base and tip rigidly together, so only the fold's own joints change |c|."""
     c = fold_tip - base
     length = wp.length(c)
     if length < 1.0e-9:
         return 0.0
-    lever = wp.cross(wp.transform_vector(L, axis_vector(axis_code)), fold_tip - wp.transform_get_translation(L))
+    lever = wp.cross(axis_w, fold_tip - pivot)
     return -chord_gain * (length - chord) * wp.dot(c, lever) / length
+
+
+@wp.func
+def fold_tip_of(pivot: wp.array[wp.vec3], q0: int, j: int, k: int, D: int, p_tip: wp.vec3):
+    """The tip of the k-joint fold whose first joint is j: the pivot of the next fold's first joint, or the chain's
+    tip for the last fold (mount frame)."""
+    if j + k < D:
+        return pivot[q0 + j + k]
+    return p_tip
 
 
 @wp.kernel
@@ -78,11 +72,14 @@ def step_chain_ik(
     chord_gain: float,
     q_out: wp.array[float],
     tip: wp.array[wp.vec3],
+    axis_w: wp.array[wp.vec3],
+    pivot: wp.array[wp.vec3],
 ):
     """q_in [W*D] rad, goal [W] mount frame -> q_out [W*D] after ``iterations`` damped-least-squares steps
     q += gain * J^+ e + (I - J^+ J) z, J^+ = J^T (J J^T + damping^2 I)^-1, e = goal - tip clipped to max_error
     [m], each q clamped to [low, high]; tip [W] mount frame at q_out. J [3, D] is the tip position's Jacobian;
-    z [D] (0 when chord <= 0) pushes each k-joint fold's chord toward ``chord`` [m] (:func:`chord_push`)."""
+    z [D] (0 when chord <= 0) pushes each k-joint fold's chord toward ``chord`` [m] (:func:`chord_push`).
+    axis_w, pivot [W*D]: scratch, each joint's world axis and position (mount frame) at the iteration's angles."""
     env = wp.tid()
     D = axes.shape[0]
     q0 = env * D
@@ -90,8 +87,14 @@ def step_chain_ik(
     for j in range(D):
         q_out[q0 + j] = q_in[q0 + j]
     for _it in range(iterations):
-        # Pass 1: the tip at the current angles.
-        p_tip = chain_tip(q_out, q0, axes, step)
+        # Pass 1: the chain's frames at the current angles, once: each joint's world axis and pivot, and the tip.
+        T = wp.transform_identity()
+        for j in range(D):
+            L = joint_frame(T, axes[j], q_out[q0 + j])
+            axis_w[q0 + j] = wp.transform_vector(L, axis_vector(axes[j]))
+            pivot[q0 + j] = wp.transform_get_translation(L)
+            T = L * step
+        p_tip = wp.transform_get_translation(T)
         e = goal[env] - p_tip
         d = wp.length(e)
         if d > max_error:
@@ -99,38 +102,35 @@ def step_chain_ik(
         # Pass 2: J J^T = sum_j c_j c_j^T, c_j = axis_j x (tip - pivot_j), the Jacobian's column j; and J z.
         A = wp.mat33(0.0)
         Jz = wp.vec3(0.0)
-        T = wp.transform_identity()
         base = wp.vec3(0.0)
         fold_tip = wp.vec3(0.0)
         for j in range(D):
             if chord > 0.0 and j % k == 0:
-                base = wp.transform_get_translation(T)
-                fold_tip = fold_chord_tip(q_out, q0 + j, T, axes, j, k, step)
-            L = joint_frame(T, axes[j], q_out[q0 + j])
-            c = jacobian_column(L, axes[j], p_tip)
+                base = pivot[q0 + j]
+                fold_tip = fold_tip_of(pivot, q0, j, k, D, p_tip)
+            c = wp.cross(axis_w[q0 + j], p_tip - pivot[q0 + j])
             A += wp.outer(c, c)
             if chord > 0.0:
-                Jz += c * chord_push(L, axes[j], base, fold_tip, chord, chord_gain)
-            T = L * step
+                Jz += c * chord_push(axis_w[q0 + j], pivot[q0 + j], base, fold_tip, chord, chord_gain)
         M = wp.inverse(A + damping * damping * wp.identity(n=3, dtype=float))
         y = M * e
         w = M * Jz
-        # Pass 3: q_j += gain * c_j . y + z_j - c_j . w, the columns (and fold tips) recomputed at the angles
-        # before this update (a kernel cannot keep D of them: D is known only at launch).
-        T = wp.transform_identity()
+        # Pass 3: q_j += gain * c_j . y + z_j - c_j . w, every column (and fold tip) at the angles before this update.
         for j in range(D):
             if chord > 0.0 and j % k == 0:
-                base = wp.transform_get_translation(T)
-                fold_tip = fold_chord_tip(q_out, q0 + j, T, axes, j, k, step)
-            qj = q_out[q0 + j]
-            L = joint_frame(T, axes[j], qj)
-            c = jacobian_column(L, axes[j], p_tip)
+                base = pivot[q0 + j]
+                fold_tip = fold_tip_of(pivot, q0, j, k, D, p_tip)
+            c = wp.cross(axis_w[q0 + j], p_tip - pivot[q0 + j])
             dq = gain * wp.dot(c, y)
             if chord > 0.0:
-                dq += chord_push(L, axes[j], base, fold_tip, chord, chord_gain) - wp.dot(c, w)
-            q_out[q0 + j] = wp.clamp(qj + dq, low, high)
-            T = L * step
+                dq += chord_push(axis_w[q0 + j], pivot[q0 + j], base, fold_tip, chord, chord_gain) - wp.dot(c, w)
+            q_out[q0 + j] = wp.clamp(q_out[q0 + j] + dq, low, high)
     tip[env] = chain_tip(q_out, q0, axes, step)
+
+
+def ik_scratch(size: int, device) -> tuple[wp.array, wp.array]:
+    """The scratch arrays of :func:`launch_step_chain_ik` for ``size`` = worlds * D joints (allocate once, reuse)."""
+    return wp.zeros(size, dtype=wp.vec3, device=device), wp.zeros(size, dtype=wp.vec3, device=device)
 
 
 def launch_step_chain_ik(
@@ -150,20 +150,25 @@ def launch_step_chain_ik(
     chord_gain: float = 0.0,
     q_out: wp.array,
     tip: wp.array,
+    scratch: tuple[wp.array, wp.array] | None = None,
     device=None,
 ) -> None:
     """Run ``iterations`` damped-least-squares steps of every world's chain toward its goal (mount frame);
     ``q_out`` may be ``q_in`` (each world's thread reads its angles before it writes them). With ``chord`` > 0
-    [m], a null-space term of gain ``chord_gain`` [rad/m^2] also moves each ``k``-joint fold's chord toward it."""
+    [m], a null-space term of gain ``chord_gain`` [rad/m^2] also moves each ``k``-joint fold's chord toward it.
+    ``scratch``: :func:`ik_scratch` of q_out's size, for callers that launch every control step (else allocated
+    here)."""
     if chord > 0.0 and axes.shape[0] % k:
         raise ValueError(f"launch_step_chain_ik: k = {k} does not divide the chain's {axes.shape[0]} joints")
+    device = device or q_out.device
+    axis_w, pivot = scratch if scratch is not None else ik_scratch(q_out.shape[0], device)
     wp.launch(
         step_chain_ik,
         dim=goal.shape[0],
         inputs=[q_in, axes, goal, link_length, damping, max_error, gain, low, high, int(iterations), int(k),
                 float(chord), float(chord_gain)],
-        outputs=[q_out, tip],
-        device=device or q_out.device,
+        outputs=[q_out, tip, axis_w, pivot],
+        device=device,
     )
 
 

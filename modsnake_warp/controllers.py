@@ -15,7 +15,7 @@ import torch
 import warp as wp
 
 from . import validate as v
-from .kernels.ik import launch_step_chain_ik
+from .kernels.ik import ik_scratch, launch_step_chain_ik
 
 
 @dataclass(kw_only=True)
@@ -54,6 +54,7 @@ class ResolvedRateIK:
         s = env.sim
         self._q = wp.zeros_like(s.joint_q_wp)
         self._tip = wp.zeros(env.num_envs, dtype=wp.vec3, device=s.device)
+        self._scratch = ik_scratch(self._q.shape[0], s.device)  # one DLS launch every control step
         self.q = wp.to_torch(self._q).view(env.num_envs, -1)
         sp = env.spec
         self._mid, self._half = 0.5 * (sp.target_low + sp.target_high), 0.5 * (sp.target_high - sp.target_low)
@@ -64,6 +65,6 @@ class ResolvedRateIK:
         launch_step_chain_ik(
             q_in=env.sim.joint_q_wp, axes=env._axes, goal=env._goal_mount.flatten(), link_length=sp.link_length,
             damping=c.damping, max_error=c.max_error, gain=c.gain, low=sp.target_low, high=sp.target_high,
-            iterations=c.iterations, q_out=self._q, tip=self._tip, device=env.sim.device,
+            iterations=c.iterations, q_out=self._q, tip=self._tip, scratch=self._scratch, device=env.sim.device,
         )
         return (self.q - self._mid) / self._half * env.cfg.action_clip

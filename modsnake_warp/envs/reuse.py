@@ -6,7 +6,7 @@ import torch
 import warp as wp
 
 from ..controllers import IKConfig
-from ..kernels.ik import launch_eval_fold_tips_of_angles, launch_step_chain_ik
+from ..kernels.ik import ik_scratch, launch_eval_fold_tips_of_angles, launch_step_chain_ik
 from ..kernels.observations import fold_obs_dim, launch_compute_fold_observations
 from ..kernels.rewards import REWARD_TERMS, launch_compute_reach_rewards
 from ..kernels.targets import launch_apply_fold_actions
@@ -67,6 +67,7 @@ class ReuseEnv(SnakeReachBase):
         # base frame (ik_local); the plan's angles [W*D] and tip [W].
         self._waypoint = wp.zeros((W, n), dtype=wp.vec3, device=wd)
         self._q_plan = wp.zeros(W * spec.dof, dtype=float, device=wd)
+        self._ik_scratch = ik_scratch(W * spec.dof, wd)  # the plan runs every control step: allocate once
         self._plan_tip = wp.zeros(W, dtype=wp.vec3, device=wd)
         self._gain = wp.ones((W, n), dtype=float, device=wd)
         self._residual = wp.zeros(W * n * k, dtype=float, device=wd)
@@ -162,7 +163,8 @@ class ReuseEnv(SnakeReachBase):
             q_in=s.joint_q_wp, axes=self._axes, goal=self._goal_mount.flatten(), link_length=sp.link_length,
             damping=ik.damping, max_error=ik.max_error, gain=ik.gain, low=sp.target_low, high=sp.target_high,
             iterations=self.reuse.plan_iterations, k=sp.k, chord=self.reuse.plan_chord,
-            chord_gain=self.reuse.plan_chord_gain, q_out=self._q_plan, tip=self._plan_tip, device=s.device,
+            chord_gain=self.reuse.plan_chord_gain, q_out=self._q_plan, tip=self._plan_tip, scratch=self._ik_scratch,
+            device=s.device,
         )
         launch_eval_fold_tips_of_angles(q=self._q_plan, axes=self._axes, k=sp.k, link_length=sp.link_length,
                                         in_fold=self.reuse.anchor_code == Anchor.IK_LOCAL, fold_tip=self._waypoint,
