@@ -162,6 +162,9 @@ def launch_step_chain_ik(
         raise ValueError(f"launch_step_chain_ik: k = {k} does not divide the chain's {axes.shape[0]} joints")
     device = device or q_out.device
     axis_w, pivot = scratch if scratch is not None else ik_scratch(q_out.shape[0], device)
+    if axis_w.shape[0] != q_out.shape[0] or pivot.shape[0] != q_out.shape[0]:  # the kernel writes W*D of each
+        raise ValueError(f"launch_step_chain_ik: scratch of {axis_w.shape[0]} / {pivot.shape[0]} joints, allowed: "
+                         f"{q_out.shape[0]} (ik_scratch of q_out's size)")
     wp.launch(
         step_chain_ik,
         dim=goal.shape[0],

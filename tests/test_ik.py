@@ -7,7 +7,7 @@ from numpy.testing import assert_allclose
 from reference import chain_frames, dls_step_reference, fold_chords, mounted
 
 from modsnake_warp import SnakeSpec
-from modsnake_warp.kernels.ik import launch_step_chain_ik
+from modsnake_warp.kernels.ik import ik_scratch, launch_step_chain_ik
 
 DEVICES = ["cpu"] + (["cuda:0"] if wp.is_cuda_available() else [])
 AXIS_CODE = {"x": 0, "y": 1, "z": 2}
@@ -133,3 +133,12 @@ def test_chord_term_moves_chords_not_the_tip(device):
     err_min = np.array([np.abs(fold_chords(spec, x.astype(np.float64)) - 0.42).mean() for x in q_min])
     err_ch = np.array([np.abs(fold_chords(spec, x.astype(np.float64)) - 0.42).mean() for x in q_ch])
     assert err_ch.mean() < 0.5 * err_min.mean()
+
+
+def test_scratch_of_the_wrong_size_is_refused():
+    spec = SnakeSpec(n=2, k=6)
+    q = wp.zeros(3 * spec.dof, dtype=float)
+    with pytest.raises(ValueError, match="scratch of 12 / 12 joints, allowed: 36"):
+        launch_step_chain_ik(q_in=q, axes=wp.zeros(spec.dof, dtype=wp.int32), goal=wp.zeros(3, dtype=wp.vec3),
+                             link_length=0.1, damping=0.05, max_error=0.1, gain=1.0, low=-1.0, high=1.0, q_out=q,
+                             tip=wp.zeros(3, dtype=wp.vec3), scratch=ik_scratch(spec.dof, "cpu"))
