@@ -21,17 +21,6 @@ from ..validate import ConfigError
 START_TIMEOUT_S = 600.0  # a worker's build + Warp compile (cold: ~40 s a module on this CPU)
 
 
-def _slices(worlds: int, processes: int) -> list[tuple[int, int]]:
-    """(first world, count) of each process: the worlds split as evenly as possible, the first ones larger."""
-    base, extra = divmod(worlds, processes)
-    out, first = [], 0
-    for p in range(processes):
-        count = base + (1 if p < extra else 0)
-        out.append((first, count))
-        first += count
-    return out
-
-
 def _worker(rank: int, spec_dict: dict, targets: np.ndarray, seconds: float | None, steps: int | None,
             barrier, queue) -> None:
     try:
@@ -78,6 +67,7 @@ def split_sim_run(spec, worlds: int, processes: int, *, seconds: float | None = 
     after them."""
     import torch.multiprocessing as mp
 
+    from ..envs.multiproc import split_worlds
     from .mujoco_ref import random_targets
 
     if (seconds is None) == (steps is None):
@@ -85,10 +75,11 @@ def split_sim_run(spec, worlds: int, processes: int, *, seconds: float | None = 
     if not 1 <= processes <= worlds:
         raise ConfigError(f"--processes: got {processes} for {worlds} worlds, allowed: 1..{worlds}")
     targets = random_targets(spec, worlds, seed)
+    slices = split_worlds(worlds, processes)
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(processes), ctx.Queue()
     procs = []
-    for rank, (first, count) in enumerate(_slices(worlds, processes)):
+    for rank, (first, count) in enumerate(slices):
         p = ctx.Process(target=_worker, args=(rank, spec.to_dict(), targets[first:first + count], seconds, steps,
                                               barrier, queue), daemon=True)
         p.start()
@@ -119,7 +110,6 @@ def split_sim_run(spec, worlds: int, processes: int, *, seconds: float | None = 
             p.join(timeout=10)
             if p.is_alive():
                 p.terminate()
-    slices = _slices(worlds, processes)
     total = sum(results[r][0] * slices[r][1] for r in range(processes))
     out = {"worlds": worlds, "processes": processes,
            "control_steps_per_s": total / max(results[r][1] for r in range(processes))}

@@ -22,6 +22,13 @@ from ..validate import ConfigError
 SEED_STRIDE = 7919  # seeds of the sub-envs: distinct goal streams per process
 
 
+def split_worlds(worlds: int, processes: int) -> list[tuple[int, int]]:
+    """(first world, count) of each of ``processes`` workers: ``worlds`` split as evenly as possible, the first
+    workers one larger where it does not divide."""
+    sizes = [worlds // processes + (r < worlds % processes) for r in range(processes)]
+    return [(sum(sizes[:r]), sizes[r]) for r in range(processes)]
+
+
 @dataclass
 class EnvFactory:
     """Picklable recipe of a training env: ``build_env(stage, spec, config, num_envs, "cpu", seed, local)`` in the
@@ -127,8 +134,9 @@ class ProcessVecEnv(VecEnv):
         if processes < 2 or processes > num_envs:
             raise ConfigError(f"processes: got {processes}, allowed: 2..{num_envs} (the number of worlds)")
         self.num_envs, self.device = num_envs, torch.device("cpu")
-        sizes = [num_envs // processes + (r < num_envs % processes) for r in range(processes)]
-        self._bounds = [(sum(sizes[:r]), sum(sizes[:r + 1])) for r in range(processes)]
+        split = split_worlds(num_envs, processes)
+        sizes = [count for _, count in split]
+        self._bounds = [(first, first + count) for first, count in split]
         ctx = mp.get_context("spawn")
         self._conns, self._procs = [], []
         for r, n in enumerate(sizes):
