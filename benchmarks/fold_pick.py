@@ -51,6 +51,10 @@ def iterates(run: str) -> list[str]:
     return found
 
 
+#: The gated rules' one-fold tolerance: the local preset's stack_validation_alone_within.
+GATE = 0.01
+
+
 def halves(final: list, threshold: float) -> tuple[float, float]:
     """Success rates of the even and the odd episodes of ``final`` (final distances [m])."""
     hit = [d < threshold for d in final]
@@ -62,14 +66,27 @@ def rule_scores(points: list[dict], folds: list[int]) -> dict:
 
     ``points``: one run's judged iterates, each ``{"iteration", "alone": [even, odd], "stack": {n: [even, odd]}}``.
     A rule scores an iterate on one half: ``alone`` (the one-fold validation, whole: it is other goals than the
-    stacks'), ``n=N`` (that stack), ``mean`` (the mean over every n); ties go to the earlier iterate."""
+    stacks'), ``n=N`` (that stack), ``mean`` (the mean over every n); ties go to the earlier iterate. ``n=N gated``:
+    the stack of N among the iterates as good alone as the best so far (within :data:`GATE`), online as layer 1
+    keeps it (the local preset's ``stack_validation_alone_within``: train.run_dir.kept_entry over ``points``)."""
+    from modsnake_warp.train.run_dir import kept_entry
+
     rules = {"alone": lambda p, h: p["alone"], **{f"n={n}": (lambda p, h, n=n: p["stack"][str(n)][h]) for n in folds},
              "mean": lambda p, h: sum(p["stack"][str(n)][h] for n in folds) / len(folds)}
+    gated = {f"n={n} gated": (lambda p, h, n=n: p["stack"][str(n)][h]) for n in folds}
+
+    def pick(name, score, half):
+        if name not in gated:
+            return max(points, key=lambda p: (score(p, half), -p["iteration"]))
+        hist = [{"iteration": p["iteration"], "success_rate": p["alone"], "stack_success_rate": score(p, half),
+                 "point": p} for p in points]
+        return kept_entry(hist, GATE)["point"]
+
     out = {}
-    for name, score in rules.items():
+    for name, score in {**rules, **gated}.items():
         per_n, picks = {str(n): 0.0 for n in folds}, []
         for pick_half in (0, 1):
-            best = max(points, key=lambda p: (score(p, pick_half), -p["iteration"]))
+            best = pick(name, score, pick_half)
             picks.append(best["iteration"])
             for n in folds:
                 per_n[str(n)] += best["stack"][str(n)][1 - pick_half] / 2

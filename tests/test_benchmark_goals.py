@@ -71,4 +71,11 @@ def test_fold_pick_judges_each_rule_on_the_half_it_did_not_pick_on():
     # the mean: 10 scores 0.5 / 0.5, 20 0.8 / 0.35 -> 20, then 10; 2 folds (0.6 + 0.9) / 2, 8 folds 0.1
     assert rep["mean"]["picked_iterations"] == [20, 10]
     assert rep["mean"]["judged"]["2"] == pytest.approx(0.75) and rep["mean"]["judged_min"] == pytest.approx(0.1)
+    assert rep["n=8 gated"]["picked_iterations"] == [20, 10]  # both within a point of the best alone: as n=8
+    # a stack that flatters a fold 8 points worse alone: n=8 keeps it, the gated rule the later fold
+    points = [{"iteration": 10, "alone": 0.90, "stack": {"2": [0.5, 0.5], "8": [0.9, 0.9]}},
+              {"iteration": 20, "alone": 0.98, "stack": {"2": [0.6, 0.6], "8": [0.2, 0.3]}}]
+    rep = mod.rule_scores(points, [2, 8])
+    assert rep["n=8"]["picked_iterations"] == [10, 10] and rep["n=8 gated"]["picked_iterations"] == [20, 20]
+    assert rep["n=8 gated"]["judged"]["8"] == pytest.approx(0.25)
     assert mod.split_folds([2, 3, 4, 6, 8], 2) == [[8], [2, 3, 4, 6]]

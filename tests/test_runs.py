@@ -220,3 +220,19 @@ def test_library_notices_only_with_verbose(tmp_path):
                          cwd=os.path.dirname(os.path.dirname(__file__)), check=True)
     assert "Storing git diff" not in out.stdout + out.stderr
     assert "Could not find or load the NVIDIA CUDA driver" not in out.stderr
+
+
+def test_adopt_best_keeps_the_gated_pick(tmp_path):
+    """With the one-fold gate (stack_validation_alone_within) a resume keeps the file of the entry the gate kept
+    (iteration 2: iteration 1 stacks better but is 15 points worse alone), not the best stack's."""
+    from modsnake_warp.train.ppo import TrainState
+    from modsnake_warp.train.run_dir import RunDir
+
+    run = RunDir(str(tmp_path))
+    history = [{"iteration": 1, "success_rate": 0.80, "stack_success_rate": 0.9},
+               {"iteration": 2, "success_rate": 0.95, "stack_success_rate": 0.5}]
+    for saved_at, within, kept in ((2, 0.01, True), (1, 0.01, False), (1, None, True), (2, None, False)):
+        torch.save({"infos": {"train_state": {"iteration": saved_at}}}, run.best_checkpoint)
+        got = run.adopt_best(TrainState(iteration=2, history=history), within)
+        assert (got == (history[saved_at - 1]["stack_success_rate"], saved_at)) == kept, (saved_at, within)
+        assert os.path.isfile(run.best_checkpoint) == kept

@@ -166,3 +166,71 @@ def test_a_layer1_run_saved_before_stack_validation_episodes_resumes_as_it_probe
     assert _trained_with({"preset": {"stack_validation": 8, "stack_validation_episodes": 500}})[
         "stack_validation_episodes"] == 500
     assert "stack_validation_episodes" not in _trained_with({"preset": {"iterations": 3}})
+
+
+def test_the_stack_ranks_only_folds_as_good_alone(tmp_path, monkeypatch):
+    """stack_validation_alone_within: iteration 1 stacks best (0.9) but is 15 points worse alone than iteration 2
+    (0.80 against 0.95), so a gate of 0.01 drops it when iteration 2 validates and keeps 2, though 2 stacks worse;
+    iteration 3 is as good alone (0.955) and stacks worse still (0.4): 2 stays. Without the gate: 1."""
+    import modsnake_warp.train.driver as driver
+    from modsnake_warp.envs.stack_probe import StackProbe
+    from modsnake_warp.evaluate import VALIDATION_SEED
+    from modsnake_warp.train.driver import train_local
+
+    for within, want in ((0.01, 2), (None, 1)):
+        alone, stacks = iter([0.80, 0.95, 0.955]), iter([0.9, 0.5, 0.4])
+        real_probe, real_run = StackProbe.__call__, driver.run_episodes
+
+        def probe(self, actor, real_probe=real_probe, stacks=stacks):
+            return {**real_probe(self, actor), "success_rate": next(stacks)}
+
+        def run(env, act, real_run=real_run, alone=alone):
+            res = real_run(env, act)
+            if getattr(env, "seed", None) == VALIDATION_SEED:
+                res["success_rate"] = next(alone)
+            return res
+
+        monkeypatch.setattr(StackProbe, "__call__", probe)
+        monkeypatch.setattr(driver, "run_episodes", run)
+        out = str(tmp_path / f"gate_{within}")
+        over = {**TINY, "stack_validation": 2, "stack_validation_alone_within": within}
+        m = train_local(out, overrides=over, iterations=3, quiet=True)
+        monkeypatch.undo()
+        assert [h["success_rate"] for h in m["history"]] == [0.80, 0.95, 0.955]
+        assert m["selected_iteration"] == want, within
+        assert json.load(open(os.path.join(out, "config.json")))["preset"]["stack_validation_alone_within"] == within
+
+
+def test_kept_entry_on_the_gpu_seed_whose_probe_kept_an_early_fold():
+    """The one-fold and 8-fold validations of the H100's training seed 0 (docs/pipeline/
+    local_metrics_2026-12-23_cuda_h100_8fold_seed0.json): the stack alone keeps iterate 75 (85.4 %, 95.0 % alone);
+    with the 1-point gate 75 drops out when 100 validates 96.4 % alone, 100 drops out at 125 (97.6 %), and 125 is
+    never beaten by a fold within a point of the best alone (by hand, below). The CPU seed 0's run keeps 225 both
+    ways (its 150 and 225 are as good alone as its best)."""
+    from modsnake_warp.train.run_dir import kept_entry
+
+    def hist(rows):
+        return [{"iteration": i, "success_rate": a, "stack_success_rate": s} for i, a, s in rows]
+
+    gpu0 = hist([(25, .224, .048), (50, .866, .354), (75, .95, .854), (100, .964, .736), (125, .976, .754),
+                 (150, .974, .614), (175, .981, .634), (200, .979, .556), (225, .984, .712), (250, .981, .696),
+                 (275, .981, .65), (300, .98, .712)])
+    cpu0 = hist([(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
+                 (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
+                 (275, .974, .878), (300, .97, .834)])
+    assert kept_entry(gpu0)["iteration"] == 75 and kept_entry(gpu0, 0.01)["iteration"] == 125
+    assert kept_entry(cpu0)["iteration"] == 225 and kept_entry(cpu0, 0.01)["iteration"] == 225
+    # the boundary is inclusive: 0.974 is within 0.01 of 0.984 (floats that are not exact)
+    edge = hist([(1, .974, .9), (2, .984, .1)])
+    assert kept_entry(edge, 0.01)["iteration"] == 1 and kept_entry(edge, 0.0099)["iteration"] == 2
+    assert kept_entry([]) is None
+
+
+def test_stack_validation_alone_within_refuses_what_is_not_a_fraction(tmp_path):
+    from modsnake_warp.train.driver import train_local
+
+    for bad in (1.5, -0.1, True, "x"):
+        with pytest.raises(ConfigError, match=r"preset.stack_validation_alone_within: got .*, allowed: a number in "
+                                              r"\[0, 1\] \(a fraction of the validation goals\) or null"):
+            train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation_alone_within": bad}, iterations=1,
+                        quiet=True)

@@ -76,6 +76,11 @@ def check_counts(preset: dict) -> None:
                                  or not 1 <= episodes <= MAX_WORLDS):
         raise ConfigError(f"preset.stack_validation_episodes: got {episodes!r}, allowed: an integer in "
                           f"[1, {MAX_WORLDS}] or null (every validation goal)")
+    within = preset.get("stack_validation_alone_within")
+    if within is not None and (isinstance(within, bool) or not isinstance(within, (int, float))
+                               or not 0.0 <= within <= 1.0):
+        raise ConfigError(f"preset.stack_validation_alone_within: got {within!r}, allowed: a number in [0, 1] "
+                          "(a fraction of the validation goals) or null (no gate)")
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:

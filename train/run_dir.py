@@ -34,6 +34,32 @@ def selection_score(entry: dict) -> float:
     return entry.get("stack_success_rate", entry["success_rate"])
 
 
+def good_alone(entry: dict, history: list[dict], within: float | None) -> bool:
+    """Whether a validation ``entry`` may compete on its stack (the local preset's ``stack_validation_alone_within``,
+    ``within``): its one-fold success is within ``within`` of the best one-fold success of ``history`` (the
+    validations so far, ``entry``'s included). Always true without a stack or a gate: then keep_best ranks by the
+    one fold itself."""
+    if within is None or "stack_success_rate" not in entry:
+        return True
+    top = max(h["success_rate"] for h in history)
+    return entry["success_rate"] >= top - within - 1e-9  # success rates are counts / goals: no rounding slack needed
+
+
+def kept_entry(history: list[dict], within: float | None = None) -> dict | None:
+    """The validation entry whose weights keep_best holds after ``history`` (in order), as a run keeps them online:
+    a later entry replaces the kept one when it scores higher (:func:`selection_score`) and is :func:`good_alone`,
+    or when a better fold has left the kept one more than ``within`` behind alone (its weights are then the only
+    ones of a good-alone fold the run still holds). None for an empty history."""
+    kept = None
+    for i, entry in enumerate(history):
+        so_far = history[:i + 1]
+        if kept is not None and not good_alone(kept, so_far, within):
+            kept = None
+        if good_alone(entry, so_far, within) and (kept is None or selection_score(entry) > selection_score(kept)):
+            kept = entry
+    return kept
+
+
 class RunDir:
     """The directory ``path`` of one run (written by rank 0 only under torchrun)."""
 
@@ -140,18 +166,19 @@ class RunDir:
             raise ConfigError(f"--out: {self.path} holds a trained policy ({os.path.basename(self.policy)}), "
                               "allowed: a new directory, --resume to continue that run, or --force to replace it")
 
-    def adopt_best(self, state) -> tuple[float, int | None]:
-        """After a resume: (success rate, iteration) of the weights in ``model_best.pt`` if they belong to the
-        resumed run's history (``state``, a TrainState) and are its best validation; else the file is from a
+    def adopt_best(self, state, within: float | None = None) -> tuple[float, int | None]:
+        """After a resume: (selection score, iteration) of the weights in ``model_best.pt`` if they belong to the
+        resumed run's history (``state``, a TrainState) and are the validation keep_best keeps of it
+        (:func:`kept_entry`, ``within`` the preset's ``stack_validation_alone_within``); else the file is from a
         later, killed session (or missing) and is removed: (-1.0, None). The exported policy is then never one
         whose metrics name another iteration."""
         if not os.path.isfile(self.best_checkpoint):
             return -1.0, None
         saved_at = checkpoint_iteration(self.best_checkpoint)
-        rates = {h["iteration"]: selection_score(h) for h in state.history}
-        if saved_at is not None and saved_at <= state.iteration and saved_at in rates \
-                and rates[saved_at] >= max(rates.values()):
-            return rates[saved_at], saved_at
+        kept = kept_entry(state.history, within)
+        if saved_at is not None and saved_at <= state.iteration and kept is not None \
+                and kept["iteration"] == saved_at:
+            return selection_score(kept), saved_at
         os.remove(self.best_checkpoint)
         return -1.0, None
 
@@ -191,6 +218,7 @@ def _trained_with(config: dict) -> dict:
     saved = {**RESUME_DEFAULTS, **_flat(config.get("preset", {}))}
     if "stack_validation" in saved:  # a layer-1 run saved before stack_validation_episodes probed every goal
         saved.setdefault("stack_validation_episodes", None)
+        saved.setdefault("stack_validation_alone_within", None)  # and before the one-fold gate: none
     return saved
 
 

@@ -212,7 +212,9 @@ def _layer1_overrides(cfg: CompareConfig) -> dict:
     # for flat PPO), so the methods share their numerics and finished runs read back as they trained
     float32 = {"algorithm": {"use_mixed_precision": False}}
     # the probe on every validation goal, as before stack_validation_episodes: finished comparisons stay comparable
-    return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None, "runner": float32}
+    # and without the one-fold gate (stack_validation_alone_within), which came after them
+    return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None,
+            "stack_validation_alone_within": None, "runner": float32}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
