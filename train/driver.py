@@ -416,9 +416,9 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
         "total_wall_s": round(trainer.total_wall_s(), 2),  # the run's processes, every session (>= train_wall_s)
         "session_wall_s": round(time.time() - s.t_start, 2),  # this process only
         "selected_iteration": selected,
-        # what keep_best chose it by: the one fold's validation, or the θ = 0 stack of that many folds
-        "selected_by": (f"stack_validation ({preset['stack_validation']} folds)" if preset.get("stack_validation")
-                        else "validation") if preset["keep_best"] else "last iteration",
+        # what keep_best chose it by: the one fold's validation, or the θ = 0 stack of that many folds (among the
+        # folds as good alone as the best so far, where the preset gates it)
+        "selected_by": _selected_by(preset),
         "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
         "history": st.history,
@@ -435,6 +435,17 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
                  f"(median final distance {1e3 * final['median_final_distance_m']:.1f} mm) after "
                  f"{fmt_steps(st.env_steps)} steps, {fmt_time(st.wall_s)} training; policy in {run.path}/policy.pt")
     return metrics
+
+
+def _selected_by(preset: dict) -> str:
+    """metrics.json's ``selected_by``: what keep_best ranked the validations by."""
+    if not preset["keep_best"]:
+        return "last iteration"
+    if not preset.get("stack_validation"):
+        return "validation"
+    within = preset.get("stack_validation_alone_within")
+    gate = "" if within is None else f", within {within:g} of the best one-fold validation so far"
+    return f"stack_validation ({preset['stack_validation']} folds{gate})"
 
 
 def export_selected(trainer, run: RunDir, best_iteration: int | None) -> int:
