@@ -34,8 +34,7 @@ def test_stack_validation_keeps_the_checkpoint_that_stacks_best(tmp_path, monkey
     out = str(tmp_path / "local")
     over = {**TINY, "stack_validation": 2, "stack_validation_episodes": stack_episodes}
     m = train_local(out, overrides=over, iterations=3, quiet=True)
-    assert m["selected_iteration"] == 2 and m["selected_by"] == ("stack_validation (2 folds, within "
-                                                                              "0.01 of the best one-fold validation so far)")
+    assert m["selected_iteration"] == 2 and m["selected_by"] == "stack_validation (2 folds)"
     assert [h["stack_success_rate"] for h in m["history"]] == [0.1, 0.9, 0.5]
     assert json.load(open(os.path.join(out, "metrics.json")))["selected_iteration"] == 2
 

@@ -26,10 +26,11 @@ PRESET = {
     # half the rules above picked on: an 8-fold probe of 500 goals costs ~28 s on two CPU processes (1000: ~56 s).
     "stack_validation_episodes": 500,
     # An iterate competes on that stack only while its one-fold validation is within this of the best one-fold
-    # validation so far [fraction of goals] (None: every iterate does). The stack ranks folds that are as good alone:
-    # on one H100 the 8-fold probe kept training seed 0's iterate 75, 95.0 % alone against 98.4 % for the run's best
-    # (docs/lab/main_job.md); 0.01 moves that pick and no pick of the CPU's three float32 seeds or the GPU's seeds 1 / 2.
-    "stack_validation_alone_within": 0.01,
+    # validation so far [fraction of goals]; None: every iterate does. Measured, not adopted (docs/lab/main_job.md):
+    # 0.01 moves one pick of nine runs (CPU float32 seeds 0-2, H100 seeds 0-4), the H100 seed 0's from iterate 75 (95.0 %
+    # alone on validation, its best 98.4 %) to 125: held-out alone 96.9 against 93.7 %, but theta = 0 on validation 93.3
+    # against 92.4 % on 2 folds and 75.2 against 85.6 % on 8: the stacks, which the pick serves, prefer 75.
+    "stack_validation_alone_within": None,
     "spec": {},  # SnakeSpec overrides (n is forced to 1: one standalone fold)
     # ReachConfig overrides. Measured (docs/benchmarks.md): random start poses and a 30 % near-mount goal
     # curriculum lift held-out success from 86 % to 95 %; the failures were folded-back goals near the mount.

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Layer 1's one-fold gate (the local preset's stack_validation_alone_within) downstream, on the device machine (one
-# GPU): the default layer 1 (`modsnake train local`, its 8-fold probe and gate) for training seeds $SEEDS with every
+# Layer 1's one-fold gate (the local preset's stack_validation_alone_within, $GATE) downstream, on the device machine
+# (one GPU): the default layer 1 (`modsnake train local`, its 8-fold probe) with the gate for training seeds $SEEDS with every
 # validated iterate kept, side by side; then, for each seed whose gated pick differs from the ungated one (both
 # replayed from its validation history with train.run_dir.kept_entry), the default layer 2 on $FOLDS folds over
 # each of the two picks (layer-2 seed 0), side by side: which fold serves the stacks better, on validation goals (each
@@ -14,11 +14,12 @@ set -u
 . "$(dirname "$0")/common.sh"
 R=${R:-/tmp/gate}
 DEV=${DEV:-cuda:0}
-SEEDS=${SEEDS:-0 1 2 3 4}; FOLDS=${FOLDS:-2 8}; EXTRA1=${EXTRA1:-}; EXTRA2=${EXTRA2:-}; FORCE=${FORCE:-0}
+SEEDS=${SEEDS:-0 1 2 3 4}; FOLDS=${FOLDS:-2 8}; GATE=${GATE:-0.01}; EXTRA1=${EXTRA1:-}; EXTRA2=${EXTRA2:-}; FORCE=${FORCE:-0}
 campaign_dir
 for s in $SEEDS; do
   # shellcheck disable=SC2086
-  job "s$s" $M train local --device "$DEV" --seed "$s" --set keep_validated=true $EXTRA1 --out "$R/s$s" &
+  job "s$s" $M train local --device "$DEV" --seed "$s" --set keep_validated=true \
+    --set stack_validation_alone_within="$GATE" $EXTRA1 --out "$R/s$s" &
 done
 wait
 # the two picks of each seed: "SEED GATED UNGATED" per line
