@@ -42,7 +42,7 @@ def good_alone(entry: dict, history: list[dict], within: float | None) -> bool:
     if within is None or "stack_success_rate" not in entry:
         return True
     top = max(h["success_rate"] for h in history)
-    return entry["success_rate"] >= top - within - 1e-9  # success rates are counts / goals: no rounding slack needed
+    return entry["success_rate"] >= top - within - 1e-9  # a rate exactly `within` behind counts despite float sums
 
 
 def kept_entry(history: list[dict], within: float | None = None) -> dict | None:
