@@ -80,7 +80,9 @@ def rule_scores(points: list[dict], folds: list[int]) -> dict:
             return max(points, key=lambda p: (score(p, half), -p["iteration"]))
         hist = [{"iteration": p["iteration"], "success_rate": p["alone"], "stack_success_rate": score(p, half),
                  "point": p} for p in points]
-        return kept_entry(hist, GATE)["point"]
+        kept = kept_entry(hist, GATE)
+        assert kept is not None  # points is never empty
+        return kept["point"]
 
     out = {}
     for name, score in {**rules, **gated}.items():

@@ -218,11 +218,16 @@ def test_kept_entry_on_the_gpu_seed_whose_probe_kept_an_early_fold():
     cpu0 = hist([(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
                  (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
                  (275, .974, .878), (300, .97, .834)])
-    assert kept_entry(gpu0)["iteration"] == 75 and kept_entry(gpu0, 0.01)["iteration"] == 125
-    assert kept_entry(cpu0)["iteration"] == 225 and kept_entry(cpu0, 0.01)["iteration"] == 225
+    def kept(history, within=None) -> int:
+        entry = kept_entry(history, within)
+        assert entry is not None
+        return entry["iteration"]
+
+    assert kept(gpu0) == 75 and kept(gpu0, 0.01) == 125
+    assert kept(cpu0) == 225 and kept(cpu0, 0.01) == 225
     # the boundary is inclusive: 0.974 is within 0.01 of 0.984 (floats that are not exact)
     edge = hist([(1, .974, .9), (2, .984, .1)])
-    assert kept_entry(edge, 0.01)["iteration"] == 1 and kept_entry(edge, 0.0099)["iteration"] == 2
+    assert kept(edge, 0.01) == 1 and kept(edge, 0.0099) == 2
     assert kept_entry([]) is None
 
 
