@@ -30,7 +30,7 @@ from .presets import (
     update_threads,
 )
 from .progress import Progress, fmt_steps, fmt_time
-from .run_dir import MIXED_PRECISION, RunDir, good_alone, recorded_env_steps, selection_score
+from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, replaces_kept, selection_score
 
 if TYPE_CHECKING:
     from .ppo import PPOTrainer
@@ -347,16 +347,12 @@ class _Iterations:
         tr.state.history.append(entry)
         if self.plan.preset.get("keep_validated"):
             self.plan.run.save_validated(tr, entry)
-        best, score = self.s.best, selection_score(entry)
-        history, within = tr.state.history, self.plan.preset.get("stack_validation_alone_within")
-        kept = next((h for h in history if h["iteration"] == best[1]), None)
-        if kept is not None and not good_alone(kept, history, within):
-            best[:] = [-1.0, None]  # a better fold left the kept one behind alone: this entry replaces it
-        if not good_alone(entry, history, within):
-            score = -1.0  # a stack that flatters a fold worse alone does not compete
-        if self.plan.preset["keep_best"] and score > best[0]:
+        best, history = self.s.best, tr.state.history
+        kept = next((h for h in history if h["iteration"] == best[1]), None)  # None: model_best.pt holds none
+        if self.plan.preset["keep_best"] and replaces_kept(
+                kept, entry, history, self.plan.preset.get("stack_validation_alone_within")):
             tr.save(self.plan.run.best_checkpoint)  # PPO can collapse late (measured on layer 2): keep the best
-            best[:] = [score, tr.state.iteration]
+            best[:] = [selection_score(entry), tr.state.iteration]
         return entry
 
     def __call__(self, tr, info) -> None:

@@ -45,17 +45,22 @@ def good_alone(entry: dict, history: list[dict], within: float | None) -> bool:
     return entry["success_rate"] >= top - within - 1e-9  # a rate exactly `within` behind counts despite float sums
 
 
+def replaces_kept(kept: dict | None, entry: dict, history: list[dict], within: float | None) -> bool:
+    """Whether keep_best puts the weights of ``entry``, the newest validation of ``history``, in place of those of
+    ``kept`` (the entry they were saved at; None when the run holds none): ``entry`` is :func:`good_alone` and scores
+    higher (:func:`selection_score`), or a better fold has left ``kept`` more than ``within`` behind alone (that
+    better fold is ``entry`` itself, so it replaces it)."""
+    if kept is not None and not good_alone(kept, history, within):
+        kept = None
+    return good_alone(entry, history, within) and (kept is None or selection_score(entry) > selection_score(kept))
+
+
 def kept_entry(history: list[dict], within: float | None = None) -> dict | None:
-    """The validation entry whose weights keep_best holds after ``history`` (in order), as a run keeps them online:
-    a later entry replaces the kept one when it scores higher (:func:`selection_score`) and is :func:`good_alone`,
-    or when a better fold has left the kept one more than ``within`` behind alone (its weights are then the only
-    ones of a good-alone fold the run still holds). None for an empty history."""
+    """The validation entry whose weights keep_best holds after ``history`` (in order), as a run keeps them online
+    (:func:`replaces_kept` at every validation). None for an empty history."""
     kept = None
     for i, entry in enumerate(history):
-        so_far = history[:i + 1]
-        if kept is not None and not good_alone(kept, so_far, within):
-            kept = None
-        if good_alone(entry, so_far, within) and (kept is None or selection_score(entry) > selection_score(kept)):
+        if replaces_kept(kept, entry, history[:i + 1], within):
             kept = entry
     return kept
 
