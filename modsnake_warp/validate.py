@@ -62,6 +62,17 @@ def in_range(where: str, value, low: float, high: float) -> None:
         raise ConfigError(f"{where}: got {value!r}, allowed: [{low:g}, {high:g}]")
 
 
+def or_null(where: str, value, check, *bounds, allowed: str, null: str) -> None:
+    """``value`` may be None (which means ``null``), else ``check(where, value, *bounds)`` must accept it; the error
+    names both: ``allowed`` (what ``check`` takes, in words) and null."""
+    if value is None:
+        return
+    try:
+        check(where, value, *bounds)
+    except ConfigError:
+        raise ConfigError(f"{where}: got {value!r}, allowed: {allowed} or null ({null})") from None
+
+
 def one_of(where: str, value, allowed) -> None:
     """``value`` must be one of ``allowed``."""
     if value not in allowed:

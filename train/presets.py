@@ -16,6 +16,7 @@ from modsnake_warp.validate import (
     int_in_range,
     non_negative,
     one_of,
+    or_null,
     positive,
 )
 
@@ -71,16 +72,10 @@ def check_counts(preset: dict) -> None:
         boolean("preset.keep_validated", preset["keep_validated"])
     if "stack_validation" in preset:
         int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
-    episodes = preset.get("stack_validation_episodes")
-    if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, int)
-                                 or not 1 <= episodes <= MAX_WORLDS):
-        raise ConfigError(f"preset.stack_validation_episodes: got {episodes!r}, allowed: an integer in "
-                          f"[1, {MAX_WORLDS}] or null (every validation goal)")
-    within = preset.get("stack_validation_alone_within")
-    if within is not None and (isinstance(within, bool) or not isinstance(within, (int, float))
-                               or not 0.0 <= within <= 1.0):
-        raise ConfigError(f"preset.stack_validation_alone_within: got {within!r}, allowed: a number in [0, 1] "
-                          "(a fraction of the validation goals) or null (no gate)")
+    or_null("preset.stack_validation_episodes", preset.get("stack_validation_episodes"), int_in_range, 1, MAX_WORLDS,
+            allowed=f"an integer in [1, {MAX_WORLDS}]", null="every validation goal")
+    or_null("preset.stack_validation_alone_within", preset.get("stack_validation_alone_within"), in_range, 0.0, 1.0,
+            allowed="a number in [0, 1] (a fraction of the validation goals)", null="no gate")
     if "update_threads" in preset and preset["update_threads"] != "auto":
         int_in_range("preset.update_threads", preset["update_threads"], 1, 256)
     if "seed" in preset:
