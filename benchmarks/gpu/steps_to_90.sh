@@ -8,13 +8,14 @@
 # Expects the wheels and the project installed in /tmp/site (../shared/device/README.md).
 # L2W: worlds of reuse's layer 2 alone (`compare --layer2-envs`; empty: $W). FLAT_FOLDS: the n that flat PPO runs on
 # (default $FOLDS; empty: none, e.g. when the flat runs of an earlier campaign with the same settings stand).
+# FOLDS empty (FOLDS= ): no reuse runs, e.g. flat PPO alone: FOLDS= FLAT_FOLDS=3 bash benchmarks/gpu/steps_to_90.sh
 # SV: layer 1's --stack-validation (empty or "n": compare's default, each comparison's own folds; a number: that many).
 # A smoke run on any device: DEV=cpu W=16 FOLDS=2 SEEDS=0 L1=2 BR=8000 BF=8000 ER=2000 EF=2000 QUICK=--quick
 set -u
 . "$(dirname "$0")/common.sh"
 R=${R:-/tmp/s90}
 DEV=${DEV:-cuda:0}
-W=${W:-4096}; FOLDS=${FOLDS:-4 6 8}; SEEDS=${SEEDS:-0 1 2}
+W=${W:-4096}; FOLDS=${FOLDS-4 6 8}; SEEDS=${SEEDS:-0 1 2}
 # 60 layer-1 iterations of 4096 worlds = 5.9M steps (benchmarks/gpu/compare.sh: 98.4 % validation there)
 L1=${L1:-60}; BR=${BR:-10000000}; BF=${BF:-30000000}; ER=${ER:-1000000}; EF=${EF:-2000000}
 QUICK=${QUICK:-}; L2W=${L2W:-}; SV=${SV:-}; FLAT_FOLDS=${FLAT_FOLDS-$FOLDS}

@@ -55,9 +55,10 @@ class ReachConfig:
     #                           goal stays put in the world. 0 = grounded (see envs.carried_reach) [rad]
     base_motion_s: float = 1.0  # the carrier's swing fades out linearly by this time of the episode [s]
     replay_missed: float = 0.0  # training only, n-fold envs: this share of new episodes re-tries the goal of a recent
-    #                             missed episode (a new start pose; a ring buffer of the last num_envs misses, per
-    #                             worker process), so the few goals a near-perfect start misses are seen often
-    #                             enough to learn from. Measured on 2 folds: no gain (docs/lab/layer2.md §26) [-]
+    #                             missed episode (a ring buffer of the last num_envs misses, per worker process; a
+    #                             new start pose only where init_q_scale > 0: the n-fold tasks start straight), so
+    #                             the few goals a near-perfect start misses are seen often enough to learn from.
+    #                             Measured on 2 folds: no gain (docs/lab/layer2.md §26, §40 with the detour θ) [-]
     observe_phase: bool = False  # n-fold envs: the global observation ends with the episode's elapsed share t / T in
     #                              [0, 1], so that the value of a fixed-horizon task (success judged at its end) and
     #                              a theta window (ReuseConfig.theta_until) can be told apart in time (Pardo et al.
