@@ -42,7 +42,10 @@ PRESET = {
     # last fold's 98.4 % (seed 0); 3 folds 98.7-99.1 % against 98.3-98.6 % (seeds 0-2); 6 folds the last fold 99.8 /
     # 99.8 % (seeds 0-1) against every fold's 96.8 / 96.6 %, 8 folds 93.6 / 96.4 % (seeds 0-1) against 90.6 % (seed 0;
     # every fold's 18 theta numbers search 6x wider than the 3 the misses need: the 6-fold oracle, §29); 4 folds keep
-    # theta = 0 either way (the last fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %).
+    # theta = 0 either way (the last fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %). Measured, not yet the
+    # default (docs/lab/layer2.md §41, 2 folds, validation, three seeds): a 0.5 s hold (decimation 25 with
+    # runner.num_steps_per_env 8) validates 99.3-99.5 % over iterations 10-60 against this 1 s hold's 98.3-98.5 %;
+    # 3-8 folds are to be re-measured with it before it is.
     "reuse": {"theta_folds": 0, "theta_last_from": 4, "decimation": 50, "theta_until": 0.75},
     "runner": ppo_runner(  # rsl-rl OnPolicyRunner
         num_steps_per_env=4,  # global steps (each = reuse.decimation control steps): one 2-fold episode per iteration
