@@ -63,14 +63,14 @@ def test_global_dir_is_self_contained_and_evaluates(global_dir, capsys):
     for name in ("model.pt", "policy.pt", "spec.json", "config.json", "metrics.json", "local/policy.pt"):
         assert os.path.isfile(os.path.join(global_dir, name)), name
     m = json.load(open(os.path.join(global_dir, "metrics.json")))
-    # Env steps are simulator control steps: worlds x steps per env x decimation per iteration (the global preset:
-    # 4 steps of 50 control steps).
-    assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 4 * 50 and m["local_env_steps"] == 2 * 16 * 24
+    # Env steps are simulator control steps: worlds x steps per env x decimation per iteration (the global preset
+    # on 2 folds: 8 steps of 25 control steps).
+    assert m["stage"] == "global" and m["env_steps"] == 2 * 8 * 8 * 25 and m["local_env_steps"] == 2 * 16 * 24
     # The run trained with today's defaults (the taper among them; the global preset's detour theta: every fold
-    # below 4 folds, the last from 4 on, held 50 control steps, the first 3/4 of the episode) and says so in full in
-    # its config.json.
+    # below 4 folds, the last from 4 on, held 25 control steps below 8 folds, the first 3/4 of the episode) and says
+    # so in full in its config.json.
     saved = json.load(open(os.path.join(global_dir, "config.json")))["reuse"]
-    assert saved == {**ReuseConfig().to_dict(), "theta_folds": 0, "theta_last_from": 4, "decimation": 50,
+    assert saved == {**ReuseConfig().to_dict(), "theta_folds": 0, "theta_last_from": 4, "decimation": 25,
                      "theta_until": 0.75}
     capsys.readouterr()
     assert main(["eval", "--policy", global_dir, "--episodes", "6", "--json"]) == 0

@@ -87,7 +87,7 @@ def test_registered_ids_and_their_kwargs(tiny_local_dir):
 
     with pytest.raises(ConfigError, match=r"local: missing"):
         gym.make("ModSnake-Reach-Reuse-v0")
-    with pytest.raises(ConfigError, match=r"ReuseConfig.decimation: 50 does not divide the episode's 20 control"):
+    with pytest.raises(ConfigError, match=r"ReuseConfig.decimation: 25 does not divide the episode's 20 control"):
         gym.make("ModSnake-Reach-Reuse-v0", local=tiny_local_dir, reach=SHORT)  # one line, not a traceback
     with pytest.raises(ConfigError, match=r"ReachConfig.episode_s"):
         gym.make("ModSnake-Reach-Fold-v0", reach={"episode_s": -1.0})

@@ -28,6 +28,7 @@ from .presets import (
     resolve_mixed_precision,
     resolve_processes,
     update_threads,
+    with_fold_tiers,
 )
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, replaces_kept, selection_score
@@ -42,7 +43,7 @@ RANK_SEED_STRIDE = 104_729
 def resolve_preset(stage: str, overrides: dict | None, seed=None, num_envs=None, iterations=None) -> dict:
     """The stage's preset with ``overrides`` and the CLI's flags applied, validated; a ``reuse`` section comes back
     in full (today's defaults filled in), the form every env builder and saved run reads."""
-    preset = merge(load_preset(stage), overrides or {})
+    preset = with_fold_tiers(load_preset(stage), overrides or {})
     if "reuse" in preset:
         preset["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
     for key, value in (("seed", seed), ("num_envs", num_envs), ("iterations", iterations)):
@@ -309,7 +310,7 @@ def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: 
     default), its worlds over ``processes`` CPU workers."""
     from modsnake_warp.envs.stack_probe import StackProbe
 
-    glob = resolve_preset("global", {})
+    glob = resolve_preset("global", {"spec": {"n": folds}})  # the preset of that n (from_folds)
     return StackProbe(fold_spec.replace(n=folds), reach, ReachConfig.from_dict(glob["reach"]),
                       ReuseConfig.from_dict(glob["reuse"]), episodes, device, seed=seed, processes=processes)
 

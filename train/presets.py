@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 
 from modsnake_warp.envs.stages import get_stage
-from modsnake_warp.spec import MAX_FOLDS
+from modsnake_warp.spec import MAX_FOLDS, SnakeSpec
 from modsnake_warp.validate import (
     MAX_SEED,
     ConfigError,
@@ -42,6 +42,36 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
         else:
             out[key] = value
     return out
+
+
+#: A preset's key of partial presets by fold count: ``{"8": {"reuse": {...}, "runner": {...}}}`` holds for runs of 8
+#: folds or more (the global preset's θ hold is chosen per n on validation goals).
+FROM_FOLDS = "from_folds"
+
+
+def with_fold_tiers(base: dict, overrides: dict) -> dict:
+    """``base`` with ``overrides`` applied (:func:`merge`) and, between the two, every tier of its ``from_folds``
+    whose fold count is at most the run's ``spec.n`` (ascending, so a larger count's tier wins over a smaller
+    one's): a user's override wins over a tier, a tier over the preset. The ``from_folds`` read is the overridden
+    one (``--set from_folds.8.reuse.decimation=...`` changes a tier)."""
+    preset = merge(base, overrides)
+    tiers = preset.get(FROM_FOLDS)
+    if not tiers:
+        return preset
+    if not isinstance(tiers, dict):
+        raise ConfigError(f"preset.{FROM_FOLDS}: got {tiers!r}, allowed: a dict of fold count -> partial preset")
+    for key, tier in tiers.items():
+        if not (isinstance(key, str) and key.isdigit() and 1 <= int(key) <= MAX_FOLDS) or not isinstance(tier, dict):
+            raise ConfigError(f"preset.{FROM_FOLDS}: got {key!r}: {tier!r}, allowed: a fold count in [1, "
+                              f"{MAX_FOLDS}] written as a string, mapped to a dict of preset keys")
+    n = preset["spec"].get("n", SnakeSpec.n) if isinstance(preset.get("spec"), dict) else SnakeSpec.n
+    if isinstance(n, bool) or not isinstance(n, int):
+        return preset  # SnakeSpec refuses it, naming spec.n
+    out = base
+    for key in sorted(tiers, key=int):
+        if n >= int(key):
+            out = merge(out, tiers[key], f"preset.{FROM_FOLDS}.{key}")
+    return preset if out is base else merge(out, overrides)
 
 
 #: Upper bounds of the preset's counts: what a real run could want (a typo such as 1e9 fails at once).
