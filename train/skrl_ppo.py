@@ -169,11 +169,11 @@ def train_skrl_ppo(stage: str, out: str, *, num_envs: int | None = None, env_ste
     from modsnake_warp.envs.gym import SnakeVectorEnv, build_task_env
     from modsnake_warp.evaluate import HELD_OUT_SEED
 
-    from .presets import load_preset
+    from .presets import load_preset, with_fold_tiers
 
     if stage not in ("flat", "global"):
         raise ConfigError(f"stage: got {stage!r}, allowed: ('flat', 'global') (skrl trains the n-fold tasks)")
-    preset = load_preset(stage)
+    preset = with_fold_tiers(load_preset(stage), {"spec": dict(spec or {})})  # the preset of this n (from_folds)
     runner, alg = preset["runner"], preset["runner"]["algorithm"]
     num_envs = num_envs or preset["num_envs"]
     task = {"spec": spec, "reach": reach, "reuse": reuse, "local": local, "device": device}
