@@ -263,3 +263,25 @@ def test_observe_phase_appends_the_elapsed_share_of_each_worlds_episode(tiny_loc
         assert "--set reach.observe_phase: got True with runner.actor.class_name FoldSharedMLPModel" in \
             capsys.readouterr().err
         assert not (tmp_path / "g").exists()
+
+
+def test_a_run_saved_before_the_fold_tiers_resumes_with_its_own_hold(global_dir, tmp_path, capsys):
+    """The global preset's from_folds (and its 0.5 s hold) joined after runs were saved with a 1 s hold and no
+    tiers: such a run resumes when its hold is given, and without it is refused in one line naming the setting."""
+    import shutil
+
+    old = str(tmp_path / "old")
+    shutil.copytree(global_dir, old)
+    path = os.path.join(old, "config.json")
+    config = json.load(open(path))
+    del config["preset"]["from_folds"]  # what every run wrote before the tiers existed
+    config["preset"]["reuse"]["decimation"] = config["reuse"]["decimation"] = 50  # and the hold of then
+    config["preset"]["runner"]["num_steps_per_env"] = 4
+    json.dump(config, open(path, "w"))
+    local = os.path.join(old, "local")
+    capsys.readouterr()
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "decimation" in err and "from_folds" not in err
+    assert main(["train", "global", "--local", local, "--out", old, "--resume", *TINY, "--set", "reuse.decimation=50",
+                 "--set", "runner.num_steps_per_env=4"]) == 0

@@ -41,8 +41,9 @@ def test_bad_tiers_are_one_line_errors():
         with_fold_tiers({**BASE, "from_folds": {"x": {}}}, {})
     with pytest.raises(ConfigError, match=r"preset.from_folds: got '0'"):
         with_fold_tiers({**BASE, "from_folds": {"0": {}}}, {})
-    with pytest.raises(ConfigError, match=r"preset.from_folds.8: unknown key 'bogus', allowed: \["):
-        with_fold_tiers({**BASE, "from_folds": {"8": {"bogus": 1}}}, {"spec": {"n": 8}})
+    for n in (8, 2):  # a typo in a tier is caught also on the runs it does not reach
+        with pytest.raises(ConfigError, match=r"preset.from_folds.8: unknown key 'bogus', allowed: \["):
+            with_fold_tiers({**BASE, "from_folds": {"8": {"bogus": 1}}}, {"spec": {"n": n}})
     with pytest.raises(ConfigError, match=r"preset.from_folds: got \[1\], allowed: a dict"):
         with_fold_tiers({**BASE, "from_folds": [1]}, {})
     # a non-integer n is left to SnakeSpec, which names spec.n

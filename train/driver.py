@@ -305,8 +305,8 @@ def _stack_probe(plan: StagePlan, device: str):
 def stack_probe(fold_spec: SnakeSpec, reach: ReachConfig, folds: int, episodes: int, device: str,
                 seed: int = VALIDATION_SEED, processes: int = 1):
     """A :class:`~modsnake_warp.envs.stack_probe.StackProbe` of a layer-1 run (its fold ``fold_spec``, its task
-    ``reach``): that fold on ``folds`` folds under the default global preset's task (its anchors, taper and
-    episode; no taper over an absolute-action fold), ``episodes`` goals of stream ``seed`` (validation by
+    ``reach``): that fold on ``folds`` folds under the default global preset's task of that n (its anchors, taper
+    and episode; no taper over an absolute-action fold), ``episodes`` goals of stream ``seed`` (validation by
     default), its worlds over ``processes`` CPU workers."""
     from modsnake_warp.envs.stack_probe import StackProbe
 

@@ -64,6 +64,7 @@ def with_fold_tiers(base: dict, overrides: dict) -> dict:
         if not (isinstance(key, str) and key.isdigit() and 1 <= int(key) <= MAX_FOLDS) or not isinstance(tier, dict):
             raise ConfigError(f"preset.{FROM_FOLDS}: got {key!r}: {tier!r}, allowed: a fold count in [1, "
                               f"{MAX_FOLDS}] written as a string, mapped to a dict of preset keys")
+        merge(base, tier, f"preset.{FROM_FOLDS}.{key}")  # every tier's keys checked, also on runs it does not reach
     n = preset["spec"].get("n", SnakeSpec.n) if isinstance(preset.get("spec"), dict) else SnakeSpec.n
     if isinstance(n, bool) or not isinstance(n, int):
         return preset  # SnakeSpec refuses it, naming spec.n

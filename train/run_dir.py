@@ -118,7 +118,9 @@ class RunDir:
         before = _trained_with(saved)
         after = _flat(preset)
         for key in sorted(set(before) | set(after)):
-            if key in RESUME_FREE or key.startswith("reuse."):
+            # from_folds: the tiers are compared as the values they resolved to (reuse, runner), so a run saved
+            # before a tier existed or changed resumes where its own values are given
+            if key in RESUME_FREE or key.startswith(("reuse.", "from_folds.")):
                 continue
             if before.get(key, "(absent)") != after.get(key, "(absent)"):
                 raise ConfigError(f"--resume: {self.path} was trained with {key}={before.get(key, '(absent)')!r}, "

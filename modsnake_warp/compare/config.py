@@ -41,7 +41,8 @@ QUICK_A3C = {"eval_episodes": 16, "a3c": {"worlds_per_worker": 8, "hidden": [32,
 
 #: What ``--quick`` changes of the comparison itself (flags given beside it win): one seed, a few thousand steps,
 #: so the whole comparison is a smoke test of a minute or two on a CPU, not the 1e7-step measurement. The budget
-#: leaves room for two layer-2 iterations after layer 1 (16 worlds x 4 global steps x 50 control steps each).
+#: leaves room for two layer-2 iterations after layer 1 (16 worlds x 8 global steps x 25 control steps each; 4 x 50
+#: from 8 folds on).
 QUICK_COMPARE = {"budget": 8000, "eval_every": 2000, "eval_episodes": 16, "seeds": (0,)}
 
 
