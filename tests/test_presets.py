@@ -56,3 +56,13 @@ def test_the_global_preset_holds_theta_half_a_second_below_8_folds_and_1_s_from_
         preset = resolve_preset("global", {"spec": {"n": n}})
         assert held(preset)[:2] == want, n
         assert want[0] * want[1] == 200
+
+
+def test_a_section_set_to_a_non_dict_is_a_one_line_error(tiny_local_dir, tmp_path, capsys):
+    from modsnake_warp.cli import main
+
+    for section in ("spec", "reuse", "reach"):
+        with pytest.raises(ConfigError, match=rf"preset.{section}: got 3, allowed: a dict of its fields"):
+            resolve_preset("global", {section: 3})
+    assert main(["train", "global", "--local", tiny_local_dir, "--set", "spec=3", "--out", str(tmp_path / "g")]) == 2
+    assert "preset.spec: got 3, allowed: a dict" in capsys.readouterr().err

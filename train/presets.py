@@ -38,6 +38,8 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
         if isinstance(out[key], dict) and isinstance(value, dict) and key not in FREE:
             out[key] = merge(out[key], value, f"{where}.{key}")
         elif key in FREE:
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}.{key}: got {value!r}, allowed: a dict of its fields (--set {key}.FIELD=VALUE)")
             out[key] = {**out[key], **value}
         else:
             out[key] = value
