@@ -61,8 +61,21 @@ def test_the_global_preset_holds_theta_half_a_second_below_8_folds_and_1_s_from_
 def test_a_section_set_to_a_non_dict_is_a_one_line_error(tiny_local_dir, tmp_path, capsys):
     from modsnake_warp.cli import main
 
-    for section in ("spec", "reuse", "reach"):
+    for section in ("spec", "reuse", "reach", "runner"):
         with pytest.raises(ConfigError, match=rf"preset.{section}: got 3, allowed: a dict of its fields"):
             resolve_preset("global", {section: 3})
+    with pytest.raises(ConfigError, match=r"preset.runner.algorithm: got 3, allowed: a dict of its fields \(--set "
+                                          r"runner.algorithm.FIELD=VALUE\)"):
+        resolve_preset("global", {"runner": {"algorithm": 3}})
+    with pytest.raises(ConfigError, match=r"preset.from_folds.8.runner: got 3, allowed: a dict"):
+        resolve_preset("global", {"from_folds": {"8": {"runner": 3}}})
+    with pytest.raises(ConfigError, match=r"preset.from_folds: got 3, allowed: a dict of fold count"):
+        resolve_preset("global", {"from_folds": 3})
+    # from_folds alone may be dropped (docs/usage.md): the 8-fold run then keeps the preset's 0.5 s hold
+    assert resolve_preset("global", {"spec": {"n": 8}, "from_folds": None})["reuse"]["decimation"] == 25
     assert main(["train", "global", "--local", tiny_local_dir, "--set", "spec=3", "--out", str(tmp_path / "g")]) == 2
     assert "preset.spec: got 3, allowed: a dict" in capsys.readouterr().err
+    assert main(["train", "global", "--local", tiny_local_dir, "--set", "runner.algorithm=3", "--out",
+                 str(tmp_path / "g")]) == 2
+    err = capsys.readouterr().err
+    assert "preset.runner.algorithm: got 3, allowed: a dict" in err and "Traceback" not in err

@@ -21,6 +21,9 @@ from modsnake_warp.validate import (
 )
 
 FREE = ("spec", "reach", "reuse", "a3c")  # sections validated by their dataclasses, not by the preset's keys
+#: A preset's key of partial presets by fold count: ``{"8": {"reuse": {...}, "runner": {...}}}`` holds for runs of 8
+#: folds or more (the global preset's θ hold is chosen per n on validation goals).
+FROM_FOLDS = "from_folds"
 
 
 def load_preset(stage: str) -> dict:
@@ -35,20 +38,21 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
     for key, value in overrides.items():
         if key not in out:
             raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
-        if isinstance(out[key], dict) and isinstance(value, dict) and key not in FREE:
-            out[key] = merge(out[key], value, f"{where}.{key}")
+        if isinstance(out[key], dict) and not isinstance(value, dict):
+            # a section given a scalar would fail later as a TypeError deep inside; from_folds alone may be dropped
+            if not (key == FROM_FOLDS and value is None and where == "preset"):
+                path = f"{where}.{key}"
+                allowed = "a dict of fold count -> partial preset, or null" if key == FROM_FOLDS else "a dict of its fields"
+                hint = path.removeprefix("preset.")
+                raise ConfigError(f"{path}: got {value!r}, allowed: {allowed} (--set {hint}.FIELD=VALUE)")
+            out[key] = value
         elif key in FREE:
-            if not isinstance(value, dict):
-                raise ConfigError(f"{where}.{key}: got {value!r}, allowed: a dict of its fields (--set {key}.FIELD=VALUE)")
             out[key] = {**out[key], **value}
+        elif isinstance(out[key], dict):
+            out[key] = merge(out[key], value, f"{where}.{key}")
         else:
             out[key] = value
     return out
-
-
-#: A preset's key of partial presets by fold count: ``{"8": {"reuse": {...}, "runner": {...}}}`` holds for runs of 8
-#: folds or more (the global preset's θ hold is chosen per n on validation goals).
-FROM_FOLDS = "from_folds"
 
 
 def with_fold_tiers(base: dict, overrides: dict) -> dict:
