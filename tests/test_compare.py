@@ -427,6 +427,33 @@ def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_p
     assert not _same_run({**done, "layer1": {"stack_validation": 2}}, dataclasses.replace(cfg, folds=6), "reuse")
 
 
+def test_a_reuse_run_is_read_back_only_with_the_same_layer2_step_count(tmp_path):
+    """Layer 2's record holds runner.num_steps_per_env (the θ decisions an update sees). A record from before the key
+    is read with the count its hold was paired with then (1 s: 4), so an 8-fold run of the 1 s hold still reads back,
+    a 2-fold one of the 1 s hold does not (today 0.5 s), and a record whose count differs from today's is re-run."""
+    from modsnake_warp.compare.methods import _layer1_settings, _layer2_settings
+
+    for folds, want in ((2, (25, 8)), (8, (50, 4))):
+        l2 = _layer2_settings(config_from_flags(True, methods=("reuse",), folds=folds))
+        assert (l2["reuse"]["decimation"], l2["num_steps_per_env"]) == want, folds
+    d = str(tmp_path / "r")
+    for folds in (2, 8):
+        cfg = config_from_flags(True, methods=("reuse",), folds=folds)
+        today = _layer2_settings(cfg)
+        old = {k: v for k, v in today.items() if k != "num_steps_per_env"}
+        old_1s = {**old, "reuse": {**old["reuse"], "decimation": 50}}
+        _write_run(d, "reuse", folds, [(0, 0.0), (1000, 0.5)], budget=cfg.budget // U, eval_every=cfg.eval_every,
+                   eval_episodes=cfg.eval_episodes, quick=True, folds=folds)
+        done = json.load(open(os.path.join(run_dir(d, "reuse", folds), "curve.json")))
+        for k in ("budget", "eval_every", "eval_episodes", "num_envs"):
+            done[k] = getattr(cfg, k)
+        done.update(local_iterations=cfg.local_iterations, layer1=_layer1_settings(cfg))
+        assert _same_run({**done, "layer2": today}, cfg, "reuse"), folds
+        assert _same_run({**done, "layer2": old_1s}, cfg, "reuse") == (folds == 8), folds
+        assert not _same_run({**done, "layer2": {**today, "num_steps_per_env": 16}}, cfg, "reuse"), folds
+        assert not _same_run({**done, "layer2": {**old, "reuse": {**old["reuse"], "decimation": 5}}}, cfg, "reuse")
+
+
 def test_reuse_at_the_target_from_step_zero_gives_an_unbounded_ratio(tmp_path, capsys):
     """A trained fold policy can put reuse_pretrained at 90 % before any layer-2 step: steps_flat / steps is
     unbounded (not a division by zero), the tables say so and the scaling figure still draws."""

@@ -42,9 +42,28 @@ def _layer2_settings(cfg: CompareConfig) -> dict:
 
     _, preset, _ = _global_preset(cfg, 0)
     actor = preset["runner"]["actor"]
-    # num_envs only when --layer2-envs set it apart: runs from before the flag (and without it) keep matching
+    # num_envs only when --layer2-envs set it apart: runs from before the flag (and without it) keep matching.
+    # num_steps_per_env: the θ decisions an update sees, which the hold alone does not fix (records from before the
+    # key are read with LEGACY_STEPS_PER_ENV, see _same_run).
     return {"reuse": ReuseConfig.from_dict(preset["reuse"]).to_dict(), "hidden_dims": list(actor["hidden_dims"]),
+            "num_steps_per_env": preset["runner"]["num_steps_per_env"],
             **({"num_envs": preset["num_envs"]} if cfg.layer2_envs is not None else {})}
+
+
+#: The global preset's num_steps_per_env for each θ hold (reuse.decimation) it was ever paired with before a run's
+#: record held the count: 16 with θ every control step (until 121f825), 4 with the 1 s hold (121f825 to fee4e83).
+#: A record of any other hold has no known count and is re-run.
+LEGACY_STEPS_PER_ENV = {1: 16, 50: 4}
+
+
+def recorded_layer2(done: dict) -> dict | None:
+    """A finished reuse run's ``layer2`` record in today's form (the step count of an older record filled in from
+    its hold by :data:`LEGACY_STEPS_PER_ENV`; None when it has no record)."""
+    rec = done.get("layer2")
+    if not isinstance(rec, dict) or "num_steps_per_env" in rec:
+        return rec
+    hold = rec.get("reuse", {}).get("decimation") if isinstance(rec.get("reuse"), dict) else None
+    return {**rec, "num_steps_per_env": LEGACY_STEPS_PER_ENV.get(hold)}
 
 
 def _layer1_settings(cfg: CompareConfig) -> dict:

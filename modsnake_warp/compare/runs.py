@@ -10,7 +10,7 @@ import subprocess
 import time
 
 from .config import CompareConfig, _fields_of, _recorded, run_dir, snake_of, split_method
-from .methods import PARTIAL, RESUMABLE, RUNNERS, _layer1_settings, _layer2_settings
+from .methods import PARTIAL, RESUMABLE, RUNNERS, _layer1_settings, _layer2_settings, recorded_layer2
 from .report import report
 
 
@@ -18,7 +18,7 @@ def _same_run(done: dict, cfg: CompareConfig, base: str) -> bool:
     """Whether a finished run's curve.json was made with ``cfg`` (runs from before --folds are 2-fold)."""
     if any(_recorded(done, k) != getattr(cfg, k) for k in _fields_of(base)):
         return False
-    if base in ("reuse", "reuse_pretrained") and done.get("layer2") != _layer2_settings(cfg):
+    if base in ("reuse", "reuse_pretrained") and recorded_layer2(done) != _layer2_settings(cfg):
         return False  # run with another layer-2 preset (e.g. before ik_local became the default anchor)
     if base == "reuse":  # the same layer-1 length, and its fold chosen the same way
         return (done.get("local_iterations") == cfg.local_iterations
