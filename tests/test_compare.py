@@ -429,8 +429,9 @@ def test_a_reuse_run_is_read_back_only_if_its_fold_was_chosen_the_same_way(tmp_p
 
 def test_a_reuse_run_is_read_back_only_with_the_same_layer2_step_count(tmp_path):
     """Layer 2's record holds runner.num_steps_per_env (the θ decisions an update sees). A record from before the key
-    is read with the count its hold was paired with then (1 s: 4), so an 8-fold run of the 1 s hold still reads back,
-    a 2-fold one of the 1 s hold does not (today 0.5 s), and a record whose count differs from today's is re-run."""
+    is read with the count its hold was paired with then (1 s: 4, 0.5 s: 8), so an 8-fold run of the 1 s hold still
+    reads back, a 2-fold one of the 1 s hold does not (today 0.5 s), and a record whose count differs from today's is
+    re-run."""
     from modsnake_warp.compare.methods import _layer1_settings, _layer2_settings
 
     for folds, want in ((2, (25, 8)), (8, (50, 4))):
@@ -449,6 +450,7 @@ def test_a_reuse_run_is_read_back_only_with_the_same_layer2_step_count(tmp_path)
             done[k] = getattr(cfg, k)
         done.update(local_iterations=cfg.local_iterations, layer1=_layer1_settings(cfg))
         assert _same_run({**done, "layer2": today}, cfg, "reuse"), folds
+        assert _same_run({**done, "layer2": old}, cfg, "reuse"), folds  # today's hold, recorded before the key
         assert _same_run({**done, "layer2": old_1s}, cfg, "reuse") == (folds == 8), folds
         assert not _same_run({**done, "layer2": {**today, "num_steps_per_env": 16}}, cfg, "reuse"), folds
         assert not _same_run({**done, "layer2": {**old, "reuse": {**old["reuse"], "decimation": 5}}}, cfg, "reuse")

@@ -46,8 +46,8 @@ PRESET = {
     # fold's best 99.6 %, every fold's 95-97 %, theta = 0 99.8 %). The hold (docs/lab/layer2.md §41-42, validation,
     # layer-2 seeds 0-2, mean over iterations 10-60, 0.5 s against 1 s): 2 folds 99.3-99.5 against 98.3-98.5 % (CPU),
     # 3 folds 99.0-99.1 against 98.0-98.5 % (CPU), 6 folds 99.5-99.7 against 99.2-99.8 % (GPU), 8 folds 96.0-96.9 against
-    # 96.8-97.2 % (GPU; kept iterates 97.0-98.2 against 98.0-99.1 %): 8 folds keep the 1 s hold; 5 and 7 folds are
-    # not measured (they take 0.5 s).
+    # 96.8-97.2 % (GPU; kept iterates 97.0-98.2 against 98.0-99.1 %): 8 folds keep the 1 s hold; 5 and 7 folds (CPU,
+    # one seed each: 99.8 against 99.7 %, 98.9 against 99.1 %) show no difference and take 0.5 s.
     "reuse": {"theta_folds": 0, "theta_last_from": 4, "decimation": 25, "theta_until": 0.75},
     # Partial presets for runs of at least N folds (train/presets.py with_fold_tiers; an explicit --set wins): 8 folds
     # and more hold theta 1 s, with 4 global steps so that an iteration stays 200 control steps per world.

@@ -42,9 +42,10 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
             # a section given a scalar would fail later as a TypeError deep inside; from_folds alone may be dropped
             if not (key == FROM_FOLDS and value is None and where == "preset"):
                 path = f"{where}.{key}"
-                allowed = "a dict of fold count -> partial preset, or null" if key == FROM_FOLDS else "a dict of its fields"
                 hint = path.removeprefix("preset.")
-                raise ConfigError(f"{path}: got {value!r}, allowed: {allowed} (--set {hint}.FIELD=VALUE)")
+                allowed = (f"a dict of fold count -> partial preset (--set {hint}.8.reuse.decimation=VALUE), or null"
+                           if path == f"preset.{FROM_FOLDS}" else f"a dict of its fields (--set {hint}.FIELD=VALUE)")
+                raise ConfigError(f"{path}: got {value!r}, allowed: {allowed}")
             out[key] = value
         elif key in FREE:
             out[key] = {**out[key], **value}

@@ -51,9 +51,9 @@ def _layer2_settings(cfg: CompareConfig) -> dict:
 
 
 #: The global preset's num_steps_per_env for each θ hold (reuse.decimation) it was ever paired with before a run's
-#: record held the count: 16 with θ every control step (until 121f825), 4 with the 1 s hold (121f825 to fee4e83).
-#: A record of any other hold has no known count and is re-run.
-LEGACY_STEPS_PER_ENV = {1: 16, 50: 4}
+#: record held the count: 16 with θ every control step (until 121f825), 4 with the 1 s hold (121f825 to fee4e83; from
+#: 8 folds on since), 8 with the 0.5 s hold (fee4e83 to 250d935). A record of any other hold is re-run.
+LEGACY_STEPS_PER_ENV = {1: 16, 25: 8, 50: 4}
 
 
 def recorded_layer2(done: dict) -> dict | None:
