@@ -33,7 +33,8 @@ def load_preset(stage: str) -> dict:
 
 def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
     """Recursively apply ``overrides`` to ``preset``; a key the preset lacks raises ConfigError (except in the
-    free-form sections of FREE, which their dataclasses validate)."""
+    free-form sections of FREE, which their dataclasses validate), and so does a section (a dict in the preset) given
+    a non-dict, except the top-level ``from_folds``, which null drops."""
     out = copy.deepcopy(preset)
     for key, value in overrides.items():
         if key not in out:
