@@ -16,9 +16,11 @@ def scaling_report(dirs, out: str, say=print) -> dict:
     """Steps to 80 % and 90 % against the snake's DOF, one line per method, from several comparison directories
     (each a ``modsnake compare --folds N`` output with its summary.json): writes OUT/scaling.json, scaling.md and
     scaling.png; a method that never reached a target within a directory's budget is marked at that budget."""
-    from ..figures import plot_scaling
-    from ..policy_io import write_json
+    return write_scaling(scaling_rows(dirs), out, say)
 
+
+def scaling_rows(dirs) -> list[dict]:
+    """One row per (method, comparison directory) of :func:`scaling_report`, read from each directory's summary.json."""
     rows = []
     for d in dirs:
         path = os.path.join(d, "summary.json")
@@ -36,10 +38,19 @@ def scaling_report(dirs, out: str, say=print) -> dict:
                          "step_resolution": s["step_resolution"], "seeds": len(s["seeds"]),
                          "to_target": r["steps_to_target"], "to_low_target": r["steps_to_low_target"],
                          "ratio_flat_over_this": s["ratio_flat_over_reuse"].get(m)})
+    return rows
+
+
+def write_scaling(rows: list[dict], out: str, say=print) -> dict:
+    """OUT/scaling.json, scaling.md and scaling.png of ``rows`` (:func:`scaling_rows`' form), one row per method and
+    DOF, sorted by method and DOF; returns what scaling.json holds."""
+    from ..figures import plot_scaling
+    from ..policy_io import write_json
+
     if len({(r["method"], r["dof"]) for r in rows}) != len(rows):
         raise ConfigError("--scaling: two directories hold the same method at the same DOF, allowed: one "
                           "directory per snake size")
-    rows.sort(key=lambda r: (METHODS.index(split_method(r["method"])[0]), r["method"], r["dof"]))
+    rows = sorted(rows, key=lambda r: (METHODS.index(split_method(r["method"])[0]), r["method"], r["dof"]))
     os.makedirs(out, exist_ok=True)
     result = {"target_success_rate": TARGET, "low_target_success_rate": LOW_TARGET, "rows": rows}
     write_json(os.path.join(out, "scaling.json"), result)
