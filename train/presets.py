@@ -41,11 +41,12 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
             raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
         if isinstance(out[key], dict) and not isinstance(value, dict):
             # a section given a scalar would fail later as a TypeError deep inside; from_folds alone may be dropped
-            if not (key == FROM_FOLDS and value is None and where == "preset"):
+            tiers = where == "preset" and key == FROM_FOLDS
+            if not (tiers and value is None):
                 path = f"{where}.{key}"
                 hint = path.removeprefix("preset.")
                 allowed = (f"a dict of fold count -> partial preset (--set {hint}.8.reuse.decimation=VALUE), or null"
-                           if path == f"preset.{FROM_FOLDS}" else f"a dict of its fields (--set {hint}.FIELD=VALUE)")
+                           if tiers else f"a dict of its fields (--set {hint}.FIELD=VALUE)")
                 raise ConfigError(f"{path}: got {value!r}, allowed: {allowed}")
             out[key] = value
         elif key in FREE:

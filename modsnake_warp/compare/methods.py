@@ -62,7 +62,7 @@ def recorded_layer2(done: dict) -> dict | None:
     rec = done.get("layer2")
     if not isinstance(rec, dict) or "num_steps_per_env" in rec:
         return rec
-    hold = rec.get("reuse", {}).get("decimation") if isinstance(rec.get("reuse"), dict) else None
+    hold = rec["reuse"].get("decimation") if isinstance(rec.get("reuse"), dict) else None
     return {**rec, "num_steps_per_env": LEGACY_STEPS_PER_ENV.get(hold)}
 
 
