@@ -36,7 +36,8 @@ def main():
     setup_runtime("cpu")
     overrides = parse_sets(args.set)
     # the run's own stacked validation (preset.stack_validation) at every validation, one per --every iterations
-    judged = {"stack_validation": args.folds, "eval_every": args.every, "eval_episodes": args.episodes}
+    judged = {"stack_validation": args.folds, "stack_validation_from": 0, "eval_every": args.every,
+              "eval_episodes": args.episodes}
     m = train_local(args.out, overrides={**overrides, **judged}, seed=args.seed, iterations=args.iterations,
                     force=True)
     rows = [{"iteration": h["iteration"], "one_fold_validation": h["success_rate"],

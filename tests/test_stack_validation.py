@@ -7,7 +7,16 @@ import pytest
 
 from modsnake_warp.validate import ConfigError
 
-TINY = {"num_envs": 16, "eval_every": 1, "eval_episodes": 16}
+#: (iteration, one-fold validation, 8-fold stack at θ = 0) of the H100's training seed 0
+#: (docs/pipeline/local_metrics_2026-12-23_cuda_h100_8fold_seed0.json) and of the CPU's (README's fresh clone,
+#: docs/pipeline/local_metrics_2026-12-23_fresh_clone_7c067b7.json)
+GPU0_ROWS = [(25, .224, .048), (50, .866, .354), (75, .95, .854), (100, .964, .736), (125, .976, .754),
+             (150, .974, .614), (175, .981, .634), (200, .979, .556), (225, .984, .712), (250, .981, .696),
+             (275, .981, .65), (300, .98, .712)]
+CPU0_ROWS = [(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
+             (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
+             (275, .974, .878), (300, .97, .834)]
+TINY = {"num_envs": 16, "eval_every": 1, "eval_episodes": 16, "stack_validation_from": 0}  # every validation probed
 
 
 @pytest.mark.parametrize("stack_episodes, goals", [(None, 16), (8, 8), (64, 16)])
@@ -150,7 +159,8 @@ def test_a_layer1_run_validates_on_two_processes_end_to_end(tmp_path):
     from modsnake_warp.train.driver import train_local
     from modsnake_warp.train.presets import SPLIT_EVAL_MIN_EPISODES, eval_processes
 
-    over = {"num_envs": 8, "eval_every": 1, "eval_episodes": SPLIT_EVAL_MIN_EPISODES, "stack_validation": 2}
+    over = {"num_envs": 8, "eval_every": 1, "eval_episodes": SPLIT_EVAL_MIN_EPISODES, "stack_validation": 2,
+            "stack_validation_from": 0}
     assert eval_processes({**over, "processes": 1}, "cpu") == 2 or os.cpu_count() == 1
     m = train_local(str(tmp_path / "l"), overrides=over, iterations=2, quiet=True)
     assert [h["iteration"] for h in m["history"]] == [1, 2]
@@ -168,30 +178,39 @@ def test_a_layer1_run_saved_before_stack_validation_episodes_resumes_as_it_probe
     assert "stack_validation_episodes" not in _trained_with({"preset": {"iterations": 3}})
 
 
+def rig_validations(monkeypatch, alone: list[float], stacks: list[float]) -> list[int]:
+    """Make layer 1's one-fold validations return ``alone`` and its stack probes ``stacks``, in order (the real
+    episodes still run); returns the list each probe call appends to."""
+    import modsnake_warp.train.driver as driver
+    from modsnake_warp.envs.stack_probe import StackProbe
+    from modsnake_warp.evaluate import VALIDATION_SEED
+
+    alone_it, stacks_it, probed = iter(alone), iter(stacks), []
+    real_probe, real_run = StackProbe.__call__, driver.run_episodes
+
+    def probe(self, actor):
+        probed.append(len(probed))
+        return {**real_probe(self, actor), "success_rate": next(stacks_it)}
+
+    def run(env, act):
+        res = real_run(env, act)
+        if getattr(env, "seed", None) == VALIDATION_SEED:
+            res["success_rate"] = next(alone_it)
+        return res
+
+    monkeypatch.setattr(StackProbe, "__call__", probe)
+    monkeypatch.setattr(driver, "run_episodes", run)
+    return probed
+
+
 def test_the_stack_ranks_only_folds_as_good_alone(tmp_path, monkeypatch):
     """stack_validation_alone_within: iteration 1 stacks best (0.9) but is 15 points worse alone than iteration 2
     (0.80 against 0.95), so a gate of 0.01 drops it when iteration 2 validates and keeps 2, though 2 stacks worse;
     iteration 3 is as good alone (0.955) and stacks worse still (0.4): 2 stays. Without the gate: 1."""
-    import modsnake_warp.train.driver as driver
-    from modsnake_warp.envs.stack_probe import StackProbe
-    from modsnake_warp.evaluate import VALIDATION_SEED
     from modsnake_warp.train.driver import train_local
 
     for within, want in ((0.01, 2), (None, 1)):
-        alone, stacks = iter([0.80, 0.95, 0.955]), iter([0.9, 0.5, 0.4])
-        real_probe, real_run = StackProbe.__call__, driver.run_episodes
-
-        def probe(self, actor, real_probe=real_probe, stacks=stacks):
-            return {**real_probe(self, actor), "success_rate": next(stacks)}
-
-        def run(env, act, real_run=real_run, alone=alone):
-            res = real_run(env, act)
-            if getattr(env, "seed", None) == VALIDATION_SEED:
-                res["success_rate"] = next(alone)
-            return res
-
-        monkeypatch.setattr(StackProbe, "__call__", probe)
-        monkeypatch.setattr(driver, "run_episodes", run)
+        rig_validations(monkeypatch, [0.80, 0.95, 0.955], [0.9, 0.5, 0.4])
         out = str(tmp_path / f"gate_{within}")
         over = {**TINY, "stack_validation": 2, "stack_validation_alone_within": within}
         m = train_local(out, overrides=over, iterations=3, quiet=True)
@@ -212,12 +231,8 @@ def test_kept_entry_on_the_gpu_seed_whose_probe_kept_an_early_fold():
     def hist(rows):
         return [{"iteration": i, "success_rate": a, "stack_success_rate": s} for i, a, s in rows]
 
-    gpu0 = hist([(25, .224, .048), (50, .866, .354), (75, .95, .854), (100, .964, .736), (125, .976, .754),
-                 (150, .974, .614), (175, .981, .634), (200, .979, .556), (225, .984, .712), (250, .981, .696),
-                 (275, .981, .65), (300, .98, .712)])
-    cpu0 = hist([(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
-                 (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
-                 (275, .974, .878), (300, .97, .834)])
+    gpu0 = hist(GPU0_ROWS)
+    cpu0 = hist(CPU0_ROWS)
     def kept(history, within=None) -> int:
         entry = kept_entry(history, within)
         assert entry is not None
@@ -239,3 +254,61 @@ def test_stack_validation_alone_within_refuses_what_is_not_a_fraction(tmp_path):
                                               r"\[0, 1\] \(a fraction of the validation goals\) or null"):
             train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation_alone_within": bad}, iterations=1,
                         quiet=True)
+
+
+def test_the_probe_starts_at_stack_validation_from(tmp_path, monkeypatch):
+    """With ``stack_validation_from = 2`` iteration 1 is judged alone (no probe runs: the rigged probe is called for
+    iterations 2 and 3 only) and loses to the probed ones though it is best alone; of 2 and 3 the better stack (3)
+    is kept. With the first probe after the run's end (5) no probe runs and the best one fold (1) is kept, and
+    metrics.json says it was chosen by validation."""
+    from modsnake_warp.train.driver import train_local
+
+    for start, want, probes in ((2, 3, [2, 3]), (5, 1, [])):
+        probed = rig_validations(monkeypatch, [0.9, 0.5, 0.6], [0.3, 0.7])
+        m = train_local(str(tmp_path / f"from_{start}"), overrides={**TINY, "stack_validation": 2,
+                                                                     "stack_validation_from": start},
+                        iterations=3, quiet=True)
+        monkeypatch.undo()
+        assert [h["iteration"] for h in m["history"] if "stack_success_rate" in h] == probes, start
+        assert len(probed) == len(probes)
+        assert m["selected_iteration"] == want, start
+        if probes:
+            assert m["selected_by"] == "stack_validation (2 folds, from iteration 2)"
+        else:
+            assert m["selected_by"].startswith("validation (no stack probe before stack_validation_from")
+
+
+def test_kept_entry_with_the_probe_from_iteration_100():
+    """The default's first probe at 100 on the H100 seed 0's validations (docs/pipeline/
+    local_metrics_2026-12-23_cuda_h100_8fold_seed0.json, iterates 25-75 then unprobed): 75 (85.4 % on 8 folds)
+    is not there to be kept; of 100-300 the best 8-fold stack is 125 (75.4 %, by hand). The CPU seed 0's run keeps
+    225 as before. Before any probe, the best fold alone is kept, and the first probed entry replaces it whatever
+    its score."""
+    from modsnake_warp.train.run_dir import kept_entry
+
+    def hist(rows, start=100):
+        return [{"iteration": i, "success_rate": a, **({"stack_success_rate": s} if i >= start else {})}
+                for i, a, s in rows]
+
+    gpu0 = hist(GPU0_ROWS)
+    cpu0 = hist(CPU0_ROWS)
+    assert kept_entry(gpu0)["iteration"] == 125 and kept_entry(cpu0)["iteration"] == 225
+    assert kept_entry(gpu0[:3])["iteration"] == 75  # alone: 95.0 % is the best fold so far
+    assert kept_entry(gpu0[:4])["iteration"] == 100  # the first probed entry
+    low = hist([(1, .99, 0.0), (2, .5, .01)], start=2)
+    assert kept_entry(low)["iteration"] == 2 and kept_entry(low, 0.6)["iteration"] == 2
+
+
+def test_stack_validation_from_refuses_what_is_not_an_iteration(tmp_path):
+    from modsnake_warp.train.driver import train_local
+    from modsnake_warp.train.run_dir import _trained_with
+
+    for bad in (-1, 1.5, True, "x"):
+        with pytest.raises(ConfigError, match=r"preset.stack_validation_from: got .*, allowed: an integer in "
+                                              r"\[0, 10000000\]"):
+            train_local(str(tmp_path / "a"), overrides={**TINY, "stack_validation_from": bad}, iterations=1,
+                        quiet=True)
+    # a layer-1 run saved before the key probed from its first validation: a resume compares against 0
+    assert _trained_with({"preset": {"stack_validation": 8}})["stack_validation_from"] == 0
+    assert _trained_with({"preset": {"stack_validation": 8, "stack_validation_from": 100}})[
+        "stack_validation_from"] == 100

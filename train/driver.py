@@ -341,7 +341,7 @@ class _Iterations:
         res = run_episodes(self.s.eval_env, lambda obs: policy(obs))
         entry = {"iteration": tr.state.iteration, "env_steps": tr.state.env_steps, "wall_s": round(tr.state.wall_s, 2),
                  "success_rate": res["success_rate"], "mean_final_distance_m": res["mean_final_distance_m"]}
-        if self.s.stack_probe is not None:
+        if self.s.stack_probe is not None and tr.state.iteration >= self.plan.preset.get("stack_validation_from", 0):
             stack = self.s.stack_probe(policy)
             entry.update(stack_success_rate=stack["success_rate"],
                          stack_mean_final_distance_m=stack["mean_final_distance_m"])
@@ -415,7 +415,7 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
         "selected_iteration": selected,
         # what keep_best chose it by: the one fold's validation, or the θ = 0 stack of that many folds (among the
         # folds as good alone as the best so far, where the preset gates it)
-        "selected_by": _selected_by(preset),
+        "selected_by": _selected_by(preset, next((h for h in st.history if h["iteration"] == selected), None)),
         "env_steps_to_90": s90,  # first validation evaluation at >= 90 %
         "train_wall_s_to_90": t90,
         "history": st.history,
@@ -434,15 +434,19 @@ def _finish(plan: StagePlan, s: _Session, *, device: str, world: int, curve, pro
     return metrics
 
 
-def _selected_by(preset: dict) -> str:
-    """metrics.json's ``selected_by``: what keep_best ranked the validations by."""
+def _selected_by(preset: dict, entry: dict | None) -> str:
+    """metrics.json's ``selected_by``: what keep_best ranked the validations by (``entry``: the selected one's
+    validation, None when it had none)."""
     if not preset["keep_best"]:
         return "last iteration"
     if not preset.get("stack_validation"):
         return "validation"
+    if entry is not None and "stack_success_rate" not in entry:  # the run ended before its first probe
+        return f"validation (no stack probe before stack_validation_from, iteration {preset['stack_validation_from']})"
     within = preset.get("stack_validation_alone_within")
     gate = "" if within is None else f", within {within:g} of the best one-fold validation so far"
-    return f"stack_validation ({preset['stack_validation']} folds{gate})"
+    start = f", from iteration {preset['stack_validation_from']}" if preset.get("stack_validation_from") else ""
+    return f"stack_validation ({preset['stack_validation']} folds{start}{gate})"
 
 
 def export_selected(trainer, run: RunDir, best_iteration: int | None) -> int:

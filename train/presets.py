@@ -112,6 +112,8 @@ def check_counts(preset: dict) -> None:
         boolean("preset.keep_validated", preset["keep_validated"])
     if "stack_validation" in preset:
         int_in_range("preset.stack_validation", preset["stack_validation"], 0, MAX_STACK_FOLDS)
+    if "stack_validation_from" in preset:
+        int_in_range("preset.stack_validation_from", preset["stack_validation_from"], 0, 10_000_000)
     or_null("preset.stack_validation_episodes", preset.get("stack_validation_episodes"), int_in_range, 1, MAX_WORLDS,
             allowed=f"an integer in [1, {MAX_WORLDS}]", null="every validation goal")
     or_null("preset.stack_validation_alone_within", preset.get("stack_validation_alone_within"), in_range, 0.0, 1.0,

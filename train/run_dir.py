@@ -49,10 +49,14 @@ def replaces_kept(kept: dict | None, entry: dict, history: list[dict], within: f
     """Whether keep_best puts the weights of ``entry``, the newest validation of ``history``, in place of those of
     ``kept`` (the entry they were saved at; None when the run holds none): ``entry`` is :func:`good_alone` and scores
     higher (:func:`selection_score`), or a better fold has left ``kept`` more than ``within`` behind alone (that
-    better fold is ``entry`` itself, so it replaces it)."""
+    better fold is ``entry`` itself, so it replaces it). An entry judged on its stack beats one that was not (the
+    validations before the local preset's ``stack_validation_from``): their two scores are of different tasks."""
     if kept is not None and not good_alone(kept, history, within):
         kept = None
-    return good_alone(entry, history, within) and (kept is None or selection_score(entry) > selection_score(kept))
+    if not good_alone(entry, history, within):
+        return False
+    return kept is None or ("stack_success_rate" in entry, selection_score(entry)) > (
+        "stack_success_rate" in kept, selection_score(kept))
 
 
 def kept_entry(history: list[dict], within: float | None = None) -> dict | None:
@@ -226,6 +230,7 @@ def _trained_with(config: dict) -> dict:
     if "stack_validation" in saved:  # a layer-1 run saved before stack_validation_episodes probed every goal
         saved.setdefault("stack_validation_episodes", None)
         saved.setdefault("stack_validation_alone_within", None)  # and before the one-fold gate: none
+        saved.setdefault("stack_validation_from", 0)  # and before the probe's first iteration: from the first
     return saved
 
 

@@ -212,10 +212,11 @@ def _layer1_overrides(cfg: CompareConfig) -> dict:
     # float32 as every other method's update (the local preset's "auto" bfloat16 is measured for layer 1 alone, not
     # for flat PPO), so the methods share their numerics and finished runs read back as they trained
     float32 = {"algorithm": {"use_mixed_precision": False}}
-    # the probe on every validation goal, as before stack_validation_episodes: finished comparisons stay comparable
-    # and without the one-fold gate (stack_validation_alone_within), which came after them
+    # the probe on every validation goal and from the first one, as before stack_validation_episodes and
+    # stack_validation_from: finished comparisons stay comparable; and without the one-fold gate
+    # (stack_validation_alone_within), which came after them
     return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None,
-            "stack_validation_alone_within": None, "runner": float32}
+            "stack_validation_from": 0, "stack_validation_alone_within": None, "runner": float32}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
