@@ -16,6 +16,15 @@ GPU0_ROWS = [(25, .224, .048), (50, .866, .354), (75, .95, .854), (100, .964, .7
 CPU0_ROWS = [(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
              (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
              (275, .974, .878), (300, .97, .834)]
+def kept(history: list[dict], within: float | None = None) -> int:
+    """The iteration whose weights keep_best holds after ``history`` (train.run_dir.kept_entry; one must be)."""
+    from modsnake_warp.train.run_dir import kept_entry
+
+    entry = kept_entry(history, within)
+    assert entry is not None
+    return entry["iteration"]
+
+
 TINY = {"num_envs": 16, "eval_every": 1, "eval_episodes": 16, "stack_validation_from": 0}  # every validation probed
 
 
@@ -233,11 +242,6 @@ def test_kept_entry_on_the_gpu_seed_whose_probe_kept_an_early_fold():
 
     gpu0 = hist(GPU0_ROWS)
     cpu0 = hist(CPU0_ROWS)
-    def kept(history, within=None) -> int:
-        entry = kept_entry(history, within)
-        assert entry is not None
-        return entry["iteration"]
-
     assert kept(gpu0) == 75 and kept(gpu0, 0.01) == 125
     assert kept(cpu0) == 225 and kept(cpu0, 0.01) == 225
     # the boundary is inclusive: 0.974 is within 0.01 of 0.984 (floats that are not exact)
@@ -284,7 +288,6 @@ def test_kept_entry_with_the_probe_from_iteration_100():
     is not there to be kept; of 100-300 the best 8-fold stack is 125 (75.4 %, by hand). The CPU seed 0's run keeps
     225 as before. Before any probe, the best fold alone is kept, and the first probed entry replaces it whatever
     its score."""
-    from modsnake_warp.train.run_dir import kept_entry
 
     def hist(rows, start=100):
         return [{"iteration": i, "success_rate": a, **({"stack_success_rate": s} if i >= start else {})}
@@ -292,11 +295,11 @@ def test_kept_entry_with_the_probe_from_iteration_100():
 
     gpu0 = hist(GPU0_ROWS)
     cpu0 = hist(CPU0_ROWS)
-    assert kept_entry(gpu0)["iteration"] == 125 and kept_entry(cpu0)["iteration"] == 225
-    assert kept_entry(gpu0[:3])["iteration"] == 75  # alone: 95.0 % is the best fold so far
-    assert kept_entry(gpu0[:4])["iteration"] == 100  # the first probed entry
+    assert kept(gpu0) == 125 and kept(cpu0) == 225
+    assert kept(gpu0[:3]) == 75  # alone: 95.0 % is the best fold so far
+    assert kept(gpu0[:4]) == 100  # the first probed entry
     low = hist([(1, .99, 0.0), (2, .5, .01)], start=2)
-    assert kept_entry(low)["iteration"] == 2 and kept_entry(low, 0.6)["iteration"] == 2
+    assert kept(low) == 2 and kept(low, 0.6) == 2
 
 
 def test_stack_validation_from_refuses_what_is_not_an_iteration(tmp_path):
