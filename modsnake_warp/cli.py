@@ -86,6 +86,8 @@ def cmd_pipeline(args) -> int:
     from .train.presets import load_preset
 
     local_overrides = {**overrides, "stack_validation": max(args.folds, load_preset("local")["stack_validation"])}
+    if args.quick:  # its few iterations end before the probe's first one: probe them, so the smoke test runs it
+        local_overrides["stack_validation_from"] = 0
     global_overrides = {**overrides, "spec": {"n": args.folds}}
     # Both stages checked before layer 1 trains: a bad layer-2 setting must not cost minutes and leave a folder.
     # Layer 2 first: a --folds out of range is named as the snake's (SnakeSpec.n), not as layer 1's stack.

@@ -236,3 +236,19 @@ def test_adopt_best_keeps_the_gated_pick(tmp_path):
         got = run.adopt_best(TrainState(iteration=2, history=history), within)
         assert (got == (history[saved_at - 1]["stack_success_rate"], saved_at)) == kept, (saved_at, within)
         assert os.path.isfile(run.best_checkpoint) == kept
+
+
+def test_adopt_best_keeps_the_first_probed_pick_over_an_unprobed_one(tmp_path):
+    """A resume across layer 1's stack_validation_from: the file of the probed entry (iteration 2) is the kept one,
+    though the unprobed iteration 1 is better alone and its one-fold score is higher than 2's stack."""
+    from modsnake_warp.train.ppo import TrainState
+    from modsnake_warp.train.run_dir import RunDir
+
+    run = RunDir(str(tmp_path))
+    history = [{"iteration": 1, "success_rate": 0.95},
+               {"iteration": 2, "success_rate": 0.93, "stack_success_rate": 0.7}]
+    for saved_at, kept in ((2, True), (1, False)):
+        torch.save({"infos": {"train_state": {"iteration": saved_at}}}, run.best_checkpoint)
+        got = run.adopt_best(TrainState(iteration=2, history=history))
+        assert (got == (0.7, 2)) == kept, saved_at
+        assert os.path.isfile(run.best_checkpoint) == kept

@@ -300,6 +300,11 @@ def test_kept_entry_with_the_probe_from_iteration_100():
     assert kept(gpu0[:4]) == 100  # the first probed entry
     low = hist([(1, .99, 0.0), (2, .5, .01)], start=2)
     assert kept(low) == 2 and kept(low, 0.6) == 2
+    # with the one-fold gate too: the first probed entry replaces the unprobed one though it is 49 points behind
+    # alone; a later probed one within the gate of the best fold alone (0.985) replaces it, one outside does not
+    assert kept(low, 0.01) == 2
+    assert kept([*low, {"iteration": 3, "success_rate": .985, "stack_success_rate": .005}], 0.01) == 3
+    assert kept([*low, {"iteration": 3, "success_rate": .6, "stack_success_rate": .9}], 0.01) == 2
 
 
 def test_stack_validation_from_refuses_what_is_not_an_iteration(tmp_path):

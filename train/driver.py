@@ -441,7 +441,7 @@ def _selected_by(preset: dict, entry: dict | None) -> str:
         return "last iteration"
     if not preset.get("stack_validation"):
         return "validation"
-    if entry is not None and "stack_success_rate" not in entry:  # the run ended before its first probe
+    if entry is not None and "stack_success_rate" not in entry:  # no probe ran (a probed entry replaces unprobed ones)
         return f"validation (no stack probe before stack_validation_from, iteration {preset['stack_validation_from']})"
     within = preset.get("stack_validation_alone_within")
     gate = "" if within is None else f", within {within:g} of the best one-fold validation so far"

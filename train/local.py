@@ -22,8 +22,8 @@ PRESET = {
     # 93.1 %, the 4-fold pick 92.8 / 99.1 / 83.5 % (its stacks saturate at 97.6-100 % on 4 folds; one seed's 4-fold
     # pick stacked 62 % on 8 folds, its other iterates 80-90 %).
     "stack_validation": 8,
-    # The first iteration whose validation runs that probe (the ones before are judged alone and lose to any probed
-    # one). 100: the rules above were measured on iterates from 100 on, and no 8-fold pick on record kept an earlier one
+    # The first iteration whose validation runs that probe (the ones before are judged alone; the first probed one
+    # replaces them whatever the gate below). 100: the rules above were measured on iterates from 100 on, and no 8-fold pick on record kept an earlier one
     # but the H100's seed 0 (iterate 75: 95.0 % alone on validation against its best 98.4 %); three probes fewer
     # (~1.5 min on two CPU processes). docs/lab/main_job.md.
     "stack_validation_from": 100,

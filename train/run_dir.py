@@ -51,12 +51,11 @@ def replaces_kept(kept: dict | None, entry: dict, history: list[dict], within: f
     higher (:func:`selection_score`), or a better fold has left ``kept`` more than ``within`` behind alone (that
     better fold is ``entry`` itself, so it replaces it). An entry judged on its stack beats one that was not (the
     validations before the local preset's ``stack_validation_from``): their two scores are of different tasks."""
+    if kept is not None and "stack_success_rate" in entry and "stack_success_rate" not in kept:
+        return True  # the first probed validation, whatever the gate: later ones are gated against it
     if kept is not None and not good_alone(kept, history, within):
         kept = None
-    if not good_alone(entry, history, within):
-        return False
-    return kept is None or ("stack_success_rate" in entry, selection_score(entry)) > (
-        "stack_success_rate" in kept, selection_score(kept))
+    return good_alone(entry, history, within) and (kept is None or selection_score(entry) > selection_score(kept))
 
 
 def kept_entry(history: list[dict], within: float | None = None) -> dict | None:
