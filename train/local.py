@@ -23,9 +23,9 @@ PRESET = {
     # pick stacked 62 % on 8 folds, its other iterates 80-90 %).
     "stack_validation": 8,
     # The first iteration whose validation runs that probe (the ones before are judged alone; the first probed one
-    # replaces them whatever the gate below). 100: the rules above were measured on iterates from 100 on, and no 8-fold pick on record kept an earlier one
-    # but the H100's seed 0 (iterate 75: 95.0 % alone on validation against its best 98.4 %); three probes fewer
-    # (~1.5 min on two CPU processes). docs/lab/main_job.md.
+    # replaces them whatever the gate below). 100: the rules above were measured on iterates from 100 on, and no
+    # 8-fold pick on record kept an earlier one but the H100's seed 0 (iterate 75: 95.0 % alone on validation against
+    # its best 98.4 %); three probes fewer (~1.5 min on two CPU processes). docs/lab/main_job.md.
     "stack_validation_from": 100,
     # goals of that probe: the first N of the validation goals (at most eval_episodes; None: all of them). 500, the
     # half the rules above picked on: an 8-fold probe of 500 goals costs ~28 s on two CPU processes (1000: ~56 s).
