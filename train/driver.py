@@ -31,7 +31,7 @@ from .presets import (
     with_fold_tiers,
 )
 from .progress import Progress, fmt_steps, fmt_time
-from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, replaces_kept, selection_score
+from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, replaces_kept, selection_score, stack_judged
 
 if TYPE_CHECKING:
     from .ppo import PPOTrainer
@@ -287,13 +287,15 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                  f"validation goals while training, {preset['eval_episodes']} held-out at the end; writing "
                  f"{run.path}")
     return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best,
-                    stack_probe=_stack_probe(plan, device) if main else None)
+                    stack_probe=_stack_probe(plan, device, trainer.state.iteration + preset["iterations"])
+                    if main else None)
 
 
-def _stack_probe(plan: StagePlan, device: str):
-    """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0)."""
+def _stack_probe(plan: StagePlan, device: str, last_iteration: int):
+    """The θ = 0 stack of ``preset.stack_validation`` folds that layer 1's validation also judges (None when 0, or
+    when the run ends at ``last_iteration`` before ``stack_validation_from``: no validation would run it)."""
     folds = plan.preset.get("stack_validation", 0)
-    if not folds:
+    if not folds or last_iteration < plan.preset.get("stack_validation_from", 0):
         return None
     episodes = plan.preset["eval_episodes"]  # the first stack_validation_episodes of them (None: all)
     if plan.preset.get("stack_validation_episodes") is not None:
@@ -441,7 +443,7 @@ def _selected_by(preset: dict, entry: dict | None) -> str:
         return "last iteration"
     if not preset.get("stack_validation"):
         return "validation"
-    if entry is not None and "stack_success_rate" not in entry:  # no probe ran (a probed entry replaces unprobed ones)
+    if entry is not None and not stack_judged(entry):  # no probe ran (a probed entry replaces unprobed ones)
         return f"validation (no stack probe before stack_validation_from, iteration {preset['stack_validation_from']})"
     within = preset.get("stack_validation_alone_within")
     gate = "" if within is None else f", within {within:g} of the best one-fold validation so far"

@@ -34,12 +34,17 @@ def selection_score(entry: dict) -> float:
     return entry.get("stack_success_rate", entry["success_rate"])
 
 
+def stack_judged(entry: dict) -> bool:
+    """Whether a validation ``entry`` was judged on its θ = 0 stack too (layer 1 from ``stack_validation_from`` on)."""
+    return "stack_success_rate" in entry
+
+
 def good_alone(entry: dict, history: list[dict], within: float | None) -> bool:
     """Whether a validation ``entry`` may compete on its stack (the local preset's ``stack_validation_alone_within``,
     ``within``): its one-fold success is within ``within`` of the best one-fold success of ``history`` (the
     validations so far, ``entry``'s included). Always true without a stack or a gate: then keep_best ranks by the
     one fold itself."""
-    if within is None or "stack_success_rate" not in entry:
+    if within is None or not stack_judged(entry):
         return True
     top = max(h["success_rate"] for h in history)
     return entry["success_rate"] >= top - within - 1e-9  # a rate exactly `within` behind counts despite float sums
@@ -51,7 +56,7 @@ def replaces_kept(kept: dict | None, entry: dict, history: list[dict], within: f
     higher (:func:`selection_score`), or a better fold has left ``kept`` more than ``within`` behind alone (that
     better fold is ``entry`` itself, so it replaces it). An entry judged on its stack beats one that was not (the
     validations before the local preset's ``stack_validation_from``): their two scores are of different tasks."""
-    if kept is not None and "stack_success_rate" in entry and "stack_success_rate" not in kept:
+    if kept is not None and stack_judged(entry) and not stack_judged(kept):
         return True  # the first probed validation, whatever the gate: later ones are gated against it
     if kept is not None and not good_alone(kept, history, within):
         kept = None
