@@ -36,6 +36,14 @@ def dist_ranks() -> tuple[int, int, int]:
     return int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
 
 
+def close_process_group() -> None:
+    """Shut down the torch.distributed process group of a torchrun run, where one was started: a rank that exits with
+    gloo's threads still running can abort ('terminate called without an active exception'; seen once in CI, on a
+    rank that had written all its results). A no-op without one."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+
+
 class _Runner(OnPolicyRunner):
     """rsl-rl's runner with a torch.distributed setup that also runs on the CPU: rsl-rl 5.5.1 hard-codes the nccl
     backend and cuda:LOCAL_RANK; here CUDA ranks use nccl on their own GPU and CPU ranks use gloo."""
