@@ -3,18 +3,20 @@
     python benchmarks/layer1_picks.py --variant TAG=SOURCE[,SOURCE...] [--variant ...] --at 150 300 [...]
         [--from-iteration 100] [--every N] [--out FILE.json]
 
-A SOURCE is a layer-1 run's ``metrics.json`` (its validation history) or ``FOLD_PICK.json:RUN[:N[:HALF]]``, one
-run of ``benchmarks/fold_pick.py``'s report, whose iterates become a history of their one-fold validation and
-their θ = 0 stack on N folds (default 8) on goal half HALF (default 0: the even episodes, 500 of 1000, the goals
-layer 1's own probe would use first). A run's history is cut at each length T (validations at iterations <= T;
-the PPO learning rate schedule and everything else of an iterate do not depend on the run's length, so the cut
-history is that of a run of T iterations), stack scores before ``--from-iteration`` are dropped (the local
-preset's ``stack_validation_from``), and ``train.run_dir.kept_entry`` (the rule a run applies online) names the
-iterate keep_best would hold. ``--every N`` keeps only the validations at multiples of N (a run validated every N
-iterations: its ``eval_every``). Per variant and length: each run's kept iterate, its one-fold validation and its
-stack, their means, and the mean of each run's best one-fold validation so far. Validation goals only: the
-held-out result of an iterate that a shorter run would keep is not on record, and picking lengths by it would spend
-the held-out set.
+A SOURCE is a layer-1 run's ``metrics.json`` (its validation history: what the run's own probe judged, the first
+``stack_validation_episodes`` validation goals) or ``FOLD_PICK.json:RUN[:N[:HALF]]``, one run of
+``benchmarks/fold_pick.py``'s report, whose iterates (from its first saved one) become a history of their one-fold
+validation and their θ = 0 stack on N folds (default 8) on goal half HALF (default 0: the even episodes of its goals,
+*not* the first 500 that layer 1's probe uses: its picks are fold_pick's, not the run's). A run's history is cut at
+each length T (validations at iterations <= T; the PPO learning-rate schedule and everything else of an iterate do
+not depend on the run's length, so the cut history is that of a run of T iterations, which also validates at T:
+a T that is not a validation iteration of every SOURCE is refused), stack scores before ``--from-iteration`` are
+dropped (the local preset's ``stack_validation_from``), and ``train.run_dir.kept_entry`` (the rule a run applies
+online) names the iterate keep_best would hold. ``--every N`` keeps only the validations at multiples of N (a run
+validated every N iterations: its ``eval_every``). Per variant and length: each run's kept iterate, its one-fold
+validation and its stack, their means (the stacks' only where every run has one), and the mean of each run's best
+one-fold validation so far. Validation goals only: the held-out result of an iterate that a shorter run would keep
+is not on record, and picking lengths by it would spend the held-out set.
 """
 
 from __future__ import annotations
@@ -27,11 +29,15 @@ import os
 def read_history(source: str) -> list[dict]:
     """The validation history (dicts with iteration, success_rate and where judged stack_success_rate) of a
     SOURCE (see the module docstring)."""
-    if source.endswith(".json") and os.path.exists(source):
+    if ".json:" not in source:
+        if not os.path.isfile(source):
+            raise SystemExit(f"--variant: {source}: no such file (allowed: a metrics.json or FOLD_PICK.json:RUN)")
         with open(source) as f:
             return json.load(f)["history"]
     path, _, rest = source.partition(".json:")
     path += ".json"
+    if not os.path.isfile(path):
+        raise SystemExit(f"--variant: {path}: no such file")
     run, *opt = rest.split(":")
     folds = opt[0] if opt else "8"
     half = int(opt[1]) if len(opt) > 1 else 0
@@ -53,8 +59,9 @@ def picks(history: list[dict], at: int, from_iteration: int, every: int | None =
 
     cut = [{k: v for k, v in e.items() if not (k.startswith("stack") and e["iteration"] < from_iteration)}
            for e in history if e["iteration"] <= at and (every is None or e["iteration"] % every == 0)]
-    if not cut:
-        raise SystemExit(f"--at {at}: no validation at or before it")
+    if not cut or cut[-1]["iteration"] != at:
+        raise SystemExit(f"--at {at}: not a validation iteration of this history (a run of {at} iterations validates "
+                         f"at {at}; validations: {[e['iteration'] for e in history]}, --every {every})")
     kept = kept_entry(cut)
     assert kept is not None
     return {"iteration": kept["iteration"], "alone": kept["success_rate"],
@@ -92,8 +99,8 @@ def main():
             runs = [picks(h, at, args.from_iteration, args.every) for h in histories]
 
             def mean(key, runs=runs):
-                vals = [r[key] for r in runs if r[key] is not None]
-                return round(sum(vals) / len(vals), 4) if vals else None
+                vals = [r[key] for r in runs]
+                return None if None in vals else round(sum(vals) / len(vals), 4)
 
             rows[str(at)] = {"runs": runs, "mean_alone": mean("alone"), "mean_stack": mean("stack"),
                              "mean_best_alone": mean("best_alone")}

@@ -31,8 +31,8 @@ def _history():
     (200, None, 100, 200, 0.98),  # the best stack from 100 on
     (175, None, 100, 125, 0.98),  # cut before 200: 125's 0.90 beats 150's and 175's
     (100, None, 100, 100, 0.95),  # the one probed validation
-    (75, None, 100, 50, 0.90),  # no probe yet: the best fold alone
-    (175, 50, 100, 150, 0.97),  # every 50: 100 / 150 only (125 and 175 dropped)
+    (50, None, 100, 50, 0.90),  # no probe yet: the best fold alone
+    (150, 50, 100, 150, 0.97),  # every 50: 100 / 150 only (125's 0.90 dropped)
     (200, None, 25, 25, 0.98),  # probes from 25: the early stack wins
 ])
 def test_picks_of_a_cut_history(at, every, from_it, kept, best_alone):
@@ -56,3 +56,12 @@ def test_fold_pick_report_as_a_history(tmp_path):
     assert mod.read_history(f"{path}:/tmp/fp/s0:8:1")[0]["stack_success_rate"] == 0.0  # the other half
     with pytest.raises(SystemExit, match="not in"):
         mod.read_history(f"{path}:/tmp/fp/s9")
+
+
+def test_a_length_that_is_not_a_validation_is_refused():
+    """A run of T iterations validates at T: a history without a validation there cannot stand for it."""
+    mod = _load()
+    with pytest.raises(SystemExit, match="not a validation iteration"):
+        mod.picks(_history(), 160, 100)
+    with pytest.raises(SystemExit, match="not a validation iteration"):
+        mod.picks(_history(), 175, 100, every=50)
