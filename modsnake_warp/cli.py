@@ -325,12 +325,6 @@ def main(argv=None) -> int:
     except ConfigError as e:  # bad user input; any other exception is a bug and keeps its traceback
         print(f"modsnake: error: {e}", file=sys.stderr)
         return 2
-    finally:
-        dist = sys.modules.get("torch.distributed")  # never imported here: most commands have no process group
-        if dist is not None and dist.is_available() and dist.is_initialized():
-            from .train.ppo import close_process_group  # already imported: it started the group
-
-            close_process_group()
 
 
 if __name__ == "__main__":

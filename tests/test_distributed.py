@@ -24,7 +24,7 @@ def _rank_main(rank: int, port: int, out: str) -> None:
     from modsnake_warp.envs import FlatEnv
     from modsnake_warp.train.driver import RANK_SEED_STRIDE, train_stage
     from modsnake_warp.train.flat import PRESET
-    from modsnake_warp.train.ppo import PPOTrainer, close_process_group
+    from modsnake_warp.train.ppo import PPOTrainer
 
     torch.manual_seed(rank)  # different initial weights per rank: the broadcast must make them one
     env = FlatEnv(SnakeSpec(), num_envs=4, seed=RANK_SEED_STRIDE * rank)
@@ -37,7 +37,6 @@ def _rank_main(rank: int, port: int, out: str) -> None:
     m = train_stage("flat", os.path.join(out, "stage"), overrides={"num_envs": 4, "iterations": 2, "eval_every": 0,
                                                                    "eval_episodes": 4}, quiet=True)
     torch.save(m, os.path.join(out, f"stage_rank{rank}.pt"))
-    close_process_group()  # as the CLI does at exit: gloo's threads outliving the process can abort it
 
 
 def test_two_gloo_ranks_end_with_identical_policies(tmp_path):

@@ -3,6 +3,7 @@ hooks, step/time accounting and checkpoints that carry them (so a run can resume
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import os
@@ -37,9 +38,9 @@ def dist_ranks() -> tuple[int, int, int]:
 
 
 def close_process_group() -> None:
-    """Shut down the torch.distributed process group of a torchrun run, where one was started: a rank that exits with
-    gloo's threads still running can abort ('terminate called without an active exception'; seen once in CI, on a
-    rank that had written all its results). A no-op without one."""
+    """Shut down the torch.distributed process group of a torchrun run, where one was started (registered at exit by
+    the runner that starts it): a rank that exits with gloo's threads still running can abort ('terminate called
+    without an active exception'; seen once in CI, on a rank that had written all its results). A no-op without one."""
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
 
@@ -65,6 +66,7 @@ class _Runner(OnPolicyRunner):
         if not torch.distributed.is_initialized():
             torch.distributed.init_process_group(backend="nccl" if cuda else "gloo", rank=self.gpu_global_rank,
                                                  world_size=self.gpu_world_size)
+            atexit.register(close_process_group)  # ours: closed at exit, whoever runs the training (CLI or library)
         if cuda:
             torch.cuda.set_device(self.gpu_local_rank)
 
