@@ -24,6 +24,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import sys
 
 
 def read_history(source: str) -> list[dict]:
@@ -84,10 +86,7 @@ def main():
     p.add_argument("--every", type=int, default=None, help="keep the validations at multiples of N only")
     p.add_argument("--out", default=None)
     args = p.parse_args()
-    report = {"command": "python benchmarks/layer1_picks.py " + " ".join(
-        [f"--variant {v}" for v in args.variant] + ["--at", *map(str, args.at),
-                                                    "--from-iteration", str(args.from_iteration)]
-        + (["--every", str(args.every)] if args.every else [])),
+    report = {"command": shlex.join(["python", "benchmarks/layer1_picks.py", *sys.argv[1:]]),
               "from_iteration": args.from_iteration, "every": args.every, "variants": {}}
     for v in args.variant:
         tag, _, sources = v.partition("=")

@@ -16,6 +16,8 @@ GPU0_ROWS = [(25, .224, .048), (50, .866, .354), (75, .95, .854), (100, .964, .7
 CPU0_ROWS = [(25, .143, .024), (50, .909, .624), (75, .966, .906), (100, .971, .886), (125, .965, .684),
              (150, .968, .93), (175, .973, .798), (200, .975, .874), (225, .976, .936), (250, .973, .916),
              (275, .974, .878), (300, .97, .834)]
+
+
 def kept(history: list[dict], within: float | None = None) -> int:
     """The iteration whose weights keep_best holds after ``history`` (train.run_dir.kept_entry; one must be)."""
     from modsnake_warp.train.run_dir import kept_entry

@@ -223,6 +223,7 @@ class _Session:
     trainer: PPOTrainer
     t_start: float
     best: list  # [selection score, iteration] of the weights in model_best.pt (this run's own; run_dir.selection_score)
+    end_it: int  # the iteration this session ends at (where it started + the preset's iterations)
     stack_probe: Any = None  # layer 1 with preset.stack_validation: the θ = 0 stack each validation also judges
 
 
@@ -286,9 +287,9 @@ def _set_up(plan: StagePlan, *, device: str, rank: int, world: int, resume: bool
                  f"{preset['iterations']} iterations x {trainer.steps_per_iteration} steps; {preset['eval_episodes']} "
                  f"validation goals while training, {preset['eval_episodes']} held-out at the end; writing "
                  f"{run.path}")
-    return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best,
-                    stack_probe=_stack_probe(plan, device, trainer.state.iteration + preset["iterations"])
-                    if main else None)
+    end_it = trainer.state.iteration + preset["iterations"]
+    return _Session(env=env, eval_env=eval_env, trainer=trainer, t_start=t_start, best=best, end_it=end_it,
+                    stack_probe=_stack_probe(plan, device, end_it) if main else None)
 
 
 def _stack_probe(plan: StagePlan, device: str, last_iteration: int):
@@ -324,7 +325,7 @@ class _Iterations:
     def __init__(self, plan: StagePlan, s: _Session, *, device: str, main: bool, curve, progress: Progress):
         self.plan, self.s, self.main, self.curve, self.progress = plan, s, main, curve, progress
         trainer = s.trainer
-        self.end_it = trainer.state.iteration + plan.preset["iterations"]
+        self.end_it = s.end_it
         if curve is not None and main:
             if curve.evaluate is None:
                 curve_env = make_env(plan.stage, plan.spec, plan.config, curve.episodes, device, HELD_OUT_SEED,
