@@ -42,15 +42,20 @@ def read_history(source: str) -> list[dict]:
         raise SystemExit(f"--variant: {path}: no such file")
     run, *opt = rest.split(":")
     folds = opt[0] if opt else "8"
-    half = int(opt[1]) if len(opt) > 1 else 0
+    half = opt[1] if len(opt) > 1 else "0"
+    if half not in ("0", "1"):
+        raise SystemExit(f"--variant: {source}: HALF got {half!r}, allowed: 0 or 1")
     with open(path) as f:
         report = json.load(f)
     if run not in report.get("runs", {}):
-        raise SystemExit(f"{source}: run {run!r} not in {path} (runs: {', '.join(report.get('runs', {}))})")
+        raise SystemExit(f"--variant: {source}: run {run!r} not in {path} (runs: {', '.join(report.get('runs', {}))})")
+    judged = sorted({n for it in report["runs"][run].values() for n in it["stack"]}, key=int)
+    if any(folds not in it["stack"] for it in report["runs"][run].values()):
+        raise SystemExit(f"--variant: {source}: N got {folds!r}, allowed: {', '.join(judged)} (the folds judged)")
     out = []
     for it in sorted(report["runs"][run].values(), key=lambda e: e["iteration"]):
         out.append({"iteration": it["iteration"], "success_rate": it["alone"],
-                    "stack_success_rate": it["stack"][folds][half]})
+                    "stack_success_rate": it["stack"][folds][int(half)]})
     return out
 
 

@@ -54,8 +54,14 @@ def test_fold_pick_report_as_a_history(tmp_path):
     assert [e["iteration"] for e in hist] == [100, 125, 150, 175, 200]
     assert mod.picks(hist, 175, 100)["iteration"] == 125
     assert mod.read_history(f"{path}:/tmp/fp/s0:8:1")[0]["stack_success_rate"] == 0.0  # the other half
-    with pytest.raises(SystemExit, match="not in"):
+    with pytest.raises(SystemExit, match="--variant: .*run '/tmp/fp/s9' not in"):
         mod.read_history(f"{path}:/tmp/fp/s9")
+    with pytest.raises(SystemExit, match="N got '6', allowed: 2, 8"):
+        mod.read_history(f"{path}:/tmp/fp/s0:6")
+    with pytest.raises(SystemExit, match="HALF got '2', allowed: 0 or 1"):
+        mod.read_history(f"{path}:/tmp/fp/s0:8:2")
+    with pytest.raises(SystemExit, match="--variant: .*no such file"):
+        mod.read_history(str(tmp_path / "missing.json"))
 
 
 def test_a_length_that_is_not_a_validation_is_refused():
