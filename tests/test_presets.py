@@ -1,9 +1,10 @@
-"""A preset's partial presets by fold count (``from_folds``): which tiers apply to which n, and who wins."""
+"""A preset's partial presets by fold count (``from_folds``) and by device kind (``on_device``): which tiers apply to
+which run, and who wins."""
 
 import pytest
 
 from modsnake_warp.train.driver import resolve_preset
-from modsnake_warp.train.presets import with_fold_tiers
+from modsnake_warp.train.presets import with_fold_tiers, with_tiers
 from modsnake_warp.validate import ConfigError
 
 BASE = {
@@ -79,3 +80,86 @@ def test_a_section_set_to_a_non_dict_is_a_one_line_error(tiny_local_dir, tmp_pat
                  str(tmp_path / "g")]) == 2
     err = capsys.readouterr().err
     assert "preset.runner.algorithm: got 3, allowed: a dict" in err and "Traceback" not in err
+
+
+DEVICE_BASE = {
+    "num_envs": 1024, "iterations": 300, "spec": {},
+    "runner": {"num_steps_per_env": 8},
+    "on_device": {"cuda": {"num_envs": 4096, "iterations": 150, "runner": {"num_steps_per_env": 6}}},
+    "from_folds": {"8": {"runner": {"num_steps_per_env": 4}}},
+}
+
+
+def size(preset):
+    return preset["num_envs"], preset["iterations"], preset["runner"]["num_steps_per_env"]
+
+
+@pytest.mark.parametrize("device, want", [("cpu", (1024, 300, 8)), ("cuda", (4096, 150, 6)),
+                                          ("cuda:0", (4096, 150, 6)), ("cuda:3", (4096, 150, 6))])
+def test_the_device_tier_applies_on_its_device_kind_only(device, want):
+    assert size(with_tiers(DEVICE_BASE, {}, device)) == want
+    assert DEVICE_BASE["num_envs"] == 1024  # the base is not changed in place
+
+
+def test_an_override_wins_over_the_device_tier_and_a_fold_tier_over_both_tiers_order():
+    assert size(with_tiers(DEVICE_BASE, {"num_envs": 64}, "cuda:0")) == (64, 150, 6)
+    assert size(with_tiers(DEVICE_BASE, {"on_device": {"cuda": {"num_envs": 2048}}}, "cuda:0")) == (2048, 150, 6)
+    assert size(with_tiers(DEVICE_BASE, {"on_device": None}, "cuda:0")) == (1024, 300, 8)  # null drops it
+    # the fold tier (the snake's) is applied over the device tier (the run's size), the user's --set over both
+    assert size(with_tiers(DEVICE_BASE, {"spec": {"n": 8}}, "cuda:0")) == (4096, 150, 4)
+    assert size(with_tiers(DEVICE_BASE, {"spec": {"n": 8}, "runner": {"num_steps_per_env": 2}}, "cuda")) == (
+        4096, 150, 2)
+
+
+def test_bad_device_tiers_are_one_line_errors():
+    for device in ("cpu", "cuda:0"):  # a typo in a tier is caught also on the devices it does not reach
+        with pytest.raises(ConfigError, match=r"preset.on_device.cuda: unknown key 'bogus', allowed: \["):
+            with_tiers({**DEVICE_BASE, "on_device": {"cuda": {"bogus": 1}}}, {}, device)
+    with pytest.raises(ConfigError, match=r"preset.on_device: got 'tpu': \{\}, allowed: a device kind of \['cpu', "
+                                          r"'cuda'\]"):
+        with_tiers({**DEVICE_BASE, "on_device": {"tpu": {}}}, {})
+    with pytest.raises(ConfigError, match=r"preset.on_device: got 'cuda': 3, allowed: a device kind"):
+        with_tiers({**DEVICE_BASE, "on_device": {"cuda": 3}}, {})
+    with pytest.raises(ConfigError, match=r"preset.on_device: got 3, allowed: a dict of device kind -> partial preset "
+                                          r"\(--set on_device.cuda.num_envs=VALUE\), or null"):
+        resolve_preset("local", {"on_device": 3})
+    with pytest.raises(ConfigError, match=r"preset.on_device: unknown key 'tpu', allowed: \['cuda'\]"):
+        resolve_preset("local", {"on_device": {"tpu": {"num_envs": 8}}})
+
+
+def test_layer_1_trains_4096_worlds_for_150_iterations_on_a_gpu_and_1024_for_300_on_a_cpu():
+    """docs/lab/main_job.md (2026-12-24, one H200, five seeds): on a GPU 4096 worlds cost what 1024 do an
+    iteration and keep a better fold; flags and --set still win."""
+    assert size(resolve_preset("local", {}))[:2] == (1024, 300)
+    assert size(resolve_preset("local", {}, device="cuda:0"))[:2] == (4096, 150)
+    assert size(resolve_preset("local", {}, num_envs=512, iterations=7, device="cuda:0"))[:2] == (512, 7)
+    assert size(resolve_preset("local", {"on_device": None}, device="cuda:0"))[:2] == (1024, 300)
+
+
+def test_a_comparison_trains_the_same_layer_1_on_either_device():
+    from modsnake_warp.compare.config import CompareConfig, _layer1_overrides
+
+    for cfg in (CompareConfig(), CompareConfig(num_envs=256)):
+        cpu, gpu = (resolve_preset("local", _layer1_overrides(cfg), 0, device=d) for d in ("cpu", "cuda:0"))
+        assert size(cpu) == size(gpu) == ((cfg.num_envs or 1024), 300, 24)
+
+
+def test_a_resume_compares_the_device_tier_by_the_values_it_resolved_to(tiny_local_dir, tmp_path):
+    """A run saved before on_device existed (or on another device) resumes where its own sizes are given."""
+    import json
+    import shutil
+
+    from modsnake_warp.train.run_dir import RunDir
+
+    run = tmp_path / "old_cuda_run"
+    shutil.copytree(tiny_local_dir, run)
+    config = json.loads((run / "config.json").read_text())
+    del config["preset"]["on_device"]  # what every run wrote before the tier
+    (run / "config.json").write_text(json.dumps(config))
+    precision = config["preset"]["runner"]["algorithm"]["use_mixed_precision"]  # "auto" as the run resolved it
+    own = {"num_envs": 16, "eval_every": 0, "eval_episodes": 16,  # tiny_local_dir's settings
+           "runner": {"algorithm": {"use_mixed_precision": precision}}}
+    RunDir(str(run)).check_resume("local", resolve_preset("local", own, device="cuda:0"), None)
+    without = {k: v for k, v in own.items() if k != "num_envs"}
+    with pytest.raises(ConfigError, match=r"--resume: .* was trained with num_envs=16, this command gives 4096"):
+        RunDir(str(run)).check_resume("local", resolve_preset("local", without, device="cuda:0"), None)

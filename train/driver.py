@@ -28,7 +28,7 @@ from .presets import (
     resolve_mixed_precision,
     resolve_processes,
     update_threads,
-    with_fold_tiers,
+    with_tiers,
 )
 from .progress import Progress, fmt_steps, fmt_time
 from .run_dir import MIXED_PRECISION, RunDir, recorded_env_steps, replaces_kept, selection_score, stack_judged
@@ -40,10 +40,12 @@ if TYPE_CHECKING:
 RANK_SEED_STRIDE = 104_729
 
 
-def resolve_preset(stage: str, overrides: dict | None, seed=None, num_envs=None, iterations=None) -> dict:
-    """The stage's preset with ``overrides`` and the CLI's flags applied, validated; a ``reuse`` section comes back
-    in full (today's defaults filled in), the form every env builder and saved run reads."""
-    preset = with_fold_tiers(load_preset(stage), overrides or {})
+def resolve_preset(stage: str, overrides: dict | None, seed=None, num_envs=None, iterations=None,
+                   device="cpu") -> dict:
+    """The stage's preset on ``device`` (its ``on_device`` tier) with ``overrides`` and the CLI's flags applied,
+    validated; a ``reuse`` section comes back in full (today's defaults filled in), the form every env builder and
+    saved run reads."""
+    preset = with_tiers(load_preset(stage), overrides or {}, device)
     if "reuse" in preset:
         preset["reuse"] = ReuseConfig.from_dict(preset["reuse"]).to_dict()
     for key, value in (("seed", seed), ("num_envs", num_envs), ("iterations", iterations)):
@@ -120,7 +122,7 @@ def check_stage(stage: str, out: str, *, device: str = "cpu", overrides: dict | 
                           "--force replaces it)")
     if not isinstance(out, str) or not out:
         raise ConfigError(f"--out: got {out!r}, allowed: a directory path")
-    preset = resolve_preset(stage, overrides, seed, num_envs, iterations)
+    preset = resolve_preset(stage, overrides, seed, num_envs, iterations, device)
     run = RunDir(out)
     # "auto" becomes this device's choice (a resumed run's own), so config.json records what the run trains with
     saved = run.saved_preset() if resume else {}  # config.json read once for both

@@ -24,6 +24,13 @@ FREE = ("spec", "reach", "reuse", "a3c")  # sections validated by their dataclas
 #: A preset's key of partial presets by fold count: ``{"8": {"reuse": {...}, "runner": {...}}}`` holds for runs of 8
 #: folds or more (the global preset's θ hold is chosen per n on validation goals).
 FROM_FOLDS = "from_folds"
+#: A preset's key of partial presets by device kind: ``{"cuda": {"num_envs": 4096}}`` holds for runs on that kind
+#: of device (layer 1's worlds are nearly free on a GPU and cost their whole share of a CPU's time).
+ON_DEVICE = "on_device"
+DEVICE_KINDS = ("cpu", "cuda")
+#: The top-level sections of partial presets (which null drops), as their errors describe them.
+TIER_HINTS = {FROM_FOLDS: "fold count -> partial preset (--set from_folds.8.reuse.decimation=VALUE)",
+              ON_DEVICE: "device kind -> partial preset (--set on_device.cuda.num_envs=VALUE)"}
 
 
 def load_preset(stage: str) -> dict:
@@ -34,19 +41,19 @@ def load_preset(stage: str) -> dict:
 def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
     """Recursively apply ``overrides`` to ``preset``; a key the preset lacks raises ConfigError (except in the
     free-form sections of FREE, which their dataclasses validate), and so does a section (a dict in the preset) given
-    a non-dict, except the top-level ``from_folds``, which null drops."""
+    a non-dict, except the top-level tiers (``from_folds``, ``on_device``), which null drops."""
     out = copy.deepcopy(preset)
     for key, value in overrides.items():
         if key not in out:
             raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
         if isinstance(out[key], dict) and not isinstance(value, dict):
-            # a section given a scalar would fail later as a TypeError deep inside; from_folds alone may be dropped
-            tiers = where == "preset" and key == FROM_FOLDS
+            # a section given a scalar would fail later as a TypeError deep inside; the tiers alone may be dropped
+            tiers = where == "preset" and key in TIER_HINTS
             if not (tiers and value is None):
                 path = f"{where}.{key}"
                 hint = path.removeprefix("preset.")
-                allowed = (f"a dict of fold count -> partial preset (--set {hint}.8.reuse.decimation=VALUE), or null"
-                           if tiers else f"a dict of its fields (--set {hint}.FIELD=VALUE)")
+                allowed = (f"a dict of {TIER_HINTS[key]}, or null" if tiers
+                           else f"a dict of its fields (--set {hint}.FIELD=VALUE)")
                 raise ConfigError(f"{path}: got {value!r}, allowed: {allowed}")
             out[key] = value
         elif key in FREE:
@@ -82,6 +89,31 @@ def with_fold_tiers(base: dict, overrides: dict) -> dict:
         if n >= int(key):
             out = merge(out, tiers[key], f"preset.{FROM_FOLDS}.{key}")
     return preset if out is base else merge(out, overrides)
+
+
+def device_kind(device) -> str:
+    """The kind of ``device`` a preset's ``on_device`` tiers are keyed by: "cuda" for cuda / cuda:N, else "cpu"."""
+    return "cuda" if str(device).startswith("cuda") else "cpu"
+
+
+def with_tiers(base: dict, overrides: dict, device="cpu") -> dict:
+    """:func:`with_fold_tiers` of ``base`` after its ``on_device`` tier of ``device``'s kind: a user's override wins
+    over both tiers, a fold tier over the device tier (its keys are the snake's, the device's are the run's size).
+    The ``on_device`` read is the overridden one (``--set on_device.cuda.num_envs=...`` changes the tier, ``--set
+    on_device=null`` drops it: the run then trains as on a CPU)."""
+    tiers = merge(base, overrides).get(ON_DEVICE)
+    if tiers:
+        if not isinstance(tiers, dict):
+            raise ConfigError(f"preset.{ON_DEVICE}: got {tiers!r}, allowed: a dict of device kind -> partial preset")
+        for key, tier in tiers.items():
+            if key not in DEVICE_KINDS or not isinstance(tier, dict) or ON_DEVICE in tier:
+                raise ConfigError(f"preset.{ON_DEVICE}: got {key!r}: {tier!r}, allowed: a device kind of "
+                                  f"{list(DEVICE_KINDS)} mapped to a dict of preset keys (no {ON_DEVICE} inside)")
+            merge(base, tier, f"preset.{ON_DEVICE}.{key}")  # every tier's keys checked, also off its device
+        tier = tiers.get(device_kind(device))
+        if tier:
+            base = merge(base, tier, f"preset.{ON_DEVICE}.{device_kind(device)}")
+    return with_fold_tiers(base, overrides)
 
 
 #: Upper bounds of the preset's counts: what a real run could want (a typo such as 1e9 fails at once).

@@ -15,6 +15,8 @@ from modsnake_warp.policy_io import read_object, write_json
 from modsnake_warp.spec import SnakeSpec
 from modsnake_warp.validate import ConfigError
 
+from .presets import TIER_HINTS
+
 #: What a layer-2 directory copies of its local policy's directory (enough to load and judge it).
 LOCAL_FILES = ("policy.pt", "spec.json", "config.json", "metrics.json")
 #: Preset keys a resume may change: how many more iterations, how often it saves and validates, the update's
@@ -126,9 +128,9 @@ class RunDir:
         before = _trained_with(saved)
         after = _flat(preset)
         for key in sorted(set(before) | set(after)):
-            # from_folds: the tiers are compared as the values they resolved to (reuse, runner), so a run saved
-            # before a tier existed or changed resumes where its own values are given
-            if key in RESUME_FREE or key.startswith(("reuse.", "from_folds.")):
+            # from_folds, on_device: the tiers are compared as the values they resolved to (reuse, runner,
+            # num_envs), so a run saved before a tier existed or changed resumes where its own values are given
+            if key in RESUME_FREE or key.split(".")[0] in ("reuse", *TIER_HINTS):
                 continue
             if before.get(key, "(absent)") != after.get(key, "(absent)"):
                 raise ConfigError(f"--resume: {self.path} was trained with {key}={before.get(key, '(absent)')!r}, "

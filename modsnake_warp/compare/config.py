@@ -215,8 +215,10 @@ def _layer1_overrides(cfg: CompareConfig) -> dict:
     # the probe on every validation goal and from the first one, as before stack_validation_episodes and
     # stack_validation_from: finished comparisons stay comparable; and without the one-fold gate
     # (stack_validation_alone_within), which came after them
+    # and without the GPU's tier of worlds and iterations (on_device), which came after them: a comparison's layer 1
+    # trains the same run on either device, its steps counted in the budget alike
     return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None,
-            "stack_validation_from": 0, "stack_validation_alone_within": None, "runner": float32}
+            "stack_validation_from": 0, "stack_validation_alone_within": None, "runner": float32, "on_device": None}
 
 
 def _ppo_overrides(cfg: CompareConfig) -> dict:
