@@ -82,12 +82,18 @@ def test_a_section_set_to_a_non_dict_is_a_one_line_error(tiny_local_dir, tmp_pat
     assert "preset.runner.algorithm: got 3, allowed: a dict" in err and "Traceback" not in err
 
 
-DEVICE_BASE = {
-    "num_envs": 1024, "iterations": 300, "spec": {},
-    "runner": {"num_steps_per_env": 8},
-    "on_device": {"cuda": {"num_envs": 4096, "iterations": 150, "runner": {"num_steps_per_env": 6}}},
-    "from_folds": {"8": {"runner": {"num_steps_per_env": 4}}},
-}
+def _device_base() -> dict:
+    """A whole preset (a tier is checked against one) with both kinds of tiers, every size set here."""
+    from modsnake_warp.train.presets import load_preset
+
+    base = load_preset("local")
+    base["runner"]["num_steps_per_env"] = 8
+    return {**base, "num_envs": 1024, "iterations": 300, "spec": {},
+            "on_device": {"cuda": {"num_envs": 4096, "iterations": 150, "runner": {"num_steps_per_env": 6}}},
+            "from_folds": {"8": {"runner": {"num_steps_per_env": 4}}}}
+
+
+DEVICE_BASE = _device_base()
 
 
 def size(preset):
@@ -123,8 +129,25 @@ def test_bad_device_tiers_are_one_line_errors():
     with pytest.raises(ConfigError, match=r"preset.on_device: got 3, allowed: a dict of device kind -> partial preset "
                                           r"\(--set on_device.cuda.num_envs=VALUE\), or null"):
         resolve_preset("local", {"on_device": 3})
-    with pytest.raises(ConfigError, match=r"preset.on_device: unknown key 'tpu', allowed: \['cuda'\]"):
+    with pytest.raises(ConfigError, match=r"preset.on_device: got 'tpu': \{'num_envs': 8\}, allowed: a device kind"):
         resolve_preset("local", {"on_device": {"tpu": {"num_envs": 8}}})
+    # a tier's value is checked as the tier's, on every device: not as the key it would set, not only where it applies
+    for device in ("cpu", "cuda:0"):
+        with pytest.raises(ConfigError, match=r"^preset.on_device.cuda.num_envs: got 0, allowed: an integer in \[1, "):
+            resolve_preset("local", {"on_device": {"cuda": {"num_envs": 0}}}, device=device)
+    with pytest.raises(ConfigError, match=r"^preset.on_device.cuda: unknown key 'bogus', allowed: \["):
+        resolve_preset("local", {"on_device": {"cuda": {"bogus": 1}}})
+
+
+def test_set_may_add_a_device_kind_or_a_key_to_a_tier():
+    assert resolve_preset("local", {"on_device": {"cpu": {"num_envs": 2048}}})["num_envs"] == 2048
+    assert resolve_preset("local", {"on_device": {"cpu": {"num_envs": 2048}}}, device="cuda:0")["num_envs"] == 4096
+    gpu = resolve_preset("local", {"on_device": {"cuda": {"eval_every": 50}}}, device="cuda:0")
+    assert (gpu["eval_every"], gpu["num_envs"]) == (50, 4096)
+    assert resolve_preset("local", {"on_device": {"cuda": {"eval_every": 50}}})["eval_every"] == 25
+    # and a fold count to from_folds (the global preset has only "8")
+    four = {"spec": {"n": 4}, "from_folds": {"4": {"runner": {"num_steps_per_env": 10}}}}
+    assert resolve_preset("global", four)["runner"]["num_steps_per_env"] == 10
 
 
 def test_layer_1_trains_4096_worlds_for_150_iterations_on_a_gpu_and_1024_for_300_on_a_cpu():
@@ -134,6 +157,18 @@ def test_layer_1_trains_4096_worlds_for_150_iterations_on_a_gpu_and_1024_for_300
     assert size(resolve_preset("local", {}, device="cuda:0"))[:2] == (4096, 150)
     assert size(resolve_preset("local", {}, num_envs=512, iterations=7, device="cuda:0"))[:2] == (512, 7)
     assert size(resolve_preset("local", {"on_device": None}, device="cuda:0"))[:2] == (1024, 300)
+
+
+def test_a_training_run_resolves_its_preset_on_its_own_device(tmp_path, monkeypatch):
+    """check_stage (every `modsnake train` and the pipeline) hands the run's device to the preset; no GPU needed to
+    check it, the memory check aside."""
+    import modsnake_warp.budget as budget
+    from modsnake_warp.train.driver import check_stage
+
+    monkeypatch.setattr(budget, "check_run_fits", lambda **_: None)  # it would ask the absent GPU for its memory
+    for device, want in (("cpu", (1024, 300)), ("cuda:0", (4096, 150))):
+        plan = check_stage("local", str(tmp_path / device.replace(":", "")), device=device)
+        assert size(plan.preset)[:2] == want and plan.config["device"] == device
 
 
 def test_a_comparison_trains_the_same_layer_1_on_either_device():

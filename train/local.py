@@ -9,9 +9,10 @@ PRESET = {
     "iterations": 300,  # PPO iterations (num_envs * num_steps_per_env env steps each)
     # Partial presets by device kind (train/presets.py with_tiers; --num-envs / --iterations / --set win). On a GPU
     # an iteration costs about the same at 1024, 2048 or 4096 worlds, so 4096 worlds give twice the default's
-    # samples in half its iterations. Measured (docs/lab/main_job.md, one H200, five float32 training seeds,
-    # validation goals, the kept iterate of the 8-fold probe): the kept fold alone 98.6 % mean against 97.0 % at
-    # 1024 x 300 (seed 0 alone: layer 1's training 32 s against 76 s).
+    # samples in half its iterations. Measured (docs/lab/main_job.md, five float32 training seeds, validation goals,
+    # the kept iterate of the 8-fold probe): the kept fold alone 98.6 % mean (one H200) against 97.0 % at 1024 x 300
+    # (the same seeds' H100 histories, which an H200 repeats to the digit); seed 0 alone on the H200: layer 1's
+    # training 32 s against 76 s. 2048 x 150 on a CPU: docs/lab/main_job.md (not adopted there).
     "on_device": {"cuda": {"num_envs": 4096, "iterations": 150}},
     "seed": 0,
     "eval_every": 25,  # validation evaluation every N iterations (0 = only at the end)

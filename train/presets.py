@@ -41,12 +41,16 @@ def load_preset(stage: str) -> dict:
 def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
     """Recursively apply ``overrides`` to ``preset``; a key the preset lacks raises ConfigError (except in the
     free-form sections of FREE, which their dataclasses validate), and so does a section (a dict in the preset) given
-    a non-dict, except the top-level tiers (``from_folds``, ``on_device``), which null drops."""
+    a non-dict, except the top-level tiers (``from_folds``, ``on_device``), which null drops. A tier's partial presets
+    are merged as given (a new fold count or device kind, a key the tier did not set): :func:`with_tiers` checks
+    each against the whole preset."""
     out = copy.deepcopy(preset)
     for key, value in overrides.items():
         if key not in out:
             raise ConfigError(f"{where}: unknown key {key!r}, allowed: {sorted(out)}")
-        if isinstance(out[key], dict) and not isinstance(value, dict):
+        if where == "preset" and key in TIER_HINTS and isinstance(out[key], dict) and isinstance(value, dict):
+            out[key] = _update(out[key], value)
+        elif isinstance(out[key], dict) and not isinstance(value, dict):
             # a section given a scalar would fail later as a TypeError deep inside; the tiers alone may be dropped
             tiers = where == "preset" and key in TIER_HINTS
             if not (tiers and value is None):
@@ -62,6 +66,14 @@ def merge(preset: dict, overrides: dict, where: str = "preset") -> dict:
             out[key] = merge(out[key], value, f"{where}.{key}")
         else:
             out[key] = value
+    return out
+
+
+def _update(tiers: dict, changes: dict) -> dict:
+    """``tiers`` with ``changes`` merged in, dicts recursively, nothing checked (the tiers' checks come after)."""
+    out = copy.deepcopy(tiers)
+    for key, value in changes.items():
+        out[key] = _update(out[key], value) if isinstance(out.get(key), dict) and isinstance(value, dict) else value
     return out
 
 
@@ -104,12 +116,19 @@ def with_tiers(base: dict, overrides: dict, device="cpu") -> dict:
     tiers = merge(base, overrides).get(ON_DEVICE)
     if tiers:
         if not isinstance(tiers, dict):
-            raise ConfigError(f"preset.{ON_DEVICE}: got {tiers!r}, allowed: a dict of device kind -> partial preset")
+            raise ConfigError(f"preset.{ON_DEVICE}: got {tiers!r}, allowed: a dict of {TIER_HINTS[ON_DEVICE]}, "
+                              "or null")
         for key, tier in tiers.items():
             if key not in DEVICE_KINDS or not isinstance(tier, dict) or ON_DEVICE in tier:
                 raise ConfigError(f"preset.{ON_DEVICE}: got {key!r}: {tier!r}, allowed: a device kind of "
                                   f"{list(DEVICE_KINDS)} mapped to a dict of preset keys (no {ON_DEVICE} inside)")
-            merge(base, tier, f"preset.{ON_DEVICE}.{key}")  # every tier's keys checked, also off its device
+            # every tier checked, also off its device, and named as the tier's (not as the key it would set)
+            where = f"preset.{ON_DEVICE}.{key}"
+            merged = merge(base, tier, where)
+            try:
+                check_counts(merged)
+            except ConfigError as e:
+                raise ConfigError(str(e).replace("preset.", f"{where}.", 1)) from None
         tier = tiers.get(device_kind(device))
         if tier:
             base = merge(base, tier, f"preset.{ON_DEVICE}.{device_kind(device)}")

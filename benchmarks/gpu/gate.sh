@@ -5,6 +5,8 @@
 # replayed from its validation history with train.run_dir.kept_entry), the default layer 2 on $FOLDS folds over
 # each of the two picks (layer-2 seed 0), side by side: which fold serves the stacks better, on validation goals (each
 # layer 2's history) and held-out ones (its metrics).
+# Since 2026-12-24 the default layer 1 on a GPU is 4096 worlds x 150 iterations (the local preset's on_device tier);
+# the figures of 2026-12-23 were 1024 x 300: add `--set on_device=null` to the train command to repeat them.
 # Run in the background:  setsid nohup bash benchmarks/gpu/gate.sh > /tmp/gate.log 2>&1 &
 # and poll with `bash benchmarks/gpu/poll.sh /tmp/gate`. Expects the wheels installed in /tmp/site (common.sh).
 # A smoke run on any device: DEV=cpu SEEDS=0 EXTRA1="--num-envs 16 --iterations 2 --set eval_every=1

@@ -125,7 +125,7 @@ def training_rate(stage: str, device: str, iterations: int = 3, local=None) -> d
     from ..train.driver import make_env, resolve_preset, stage_spec
     from ..train.ppo import PPOTrainer
 
-    preset = resolve_preset(stage, {})
+    preset = resolve_preset(stage, {}, device=device)  # the device's preset (layer 1's on_device tier on a GPU)
     spec = stage_spec(stage, preset)
     config = {"reach": preset["reach"], "reuse": preset.get("reuse", {})}  # resolve_preset filled it in
     if STAGES[stage].needs_local:
