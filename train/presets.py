@@ -118,20 +118,18 @@ def with_tiers(base: dict, overrides: dict, device="cpu") -> dict:
         if not isinstance(tiers, dict):
             raise ConfigError(f"preset.{ON_DEVICE}: got {tiers!r}, allowed: a dict of {TIER_HINTS[ON_DEVICE]}, "
                               "or null")
+        merged = {}  # device kind -> the preset with its tier, each checked (also off its device), one applied
         for key, tier in tiers.items():
             if key not in DEVICE_KINDS or not isinstance(tier, dict) or ON_DEVICE in tier:
                 raise ConfigError(f"preset.{ON_DEVICE}: got {key!r}: {tier!r}, allowed: a device kind of "
                                   f"{list(DEVICE_KINDS)} mapped to a dict of preset keys (no {ON_DEVICE} inside)")
-            # every tier checked, also off its device, and named as the tier's (not as the key it would set)
             where = f"preset.{ON_DEVICE}.{key}"
-            merged = merge(base, tier, where)
-            try:
-                check_counts(merged)
+            merged[key] = merge(base, tier, where)
+            try:  # named as the tier's, not as the key it would set
+                check_counts(merged[key])
             except ConfigError as e:
                 raise ConfigError(str(e).replace("preset.", f"{where}.", 1)) from None
-        tier = tiers.get(device_kind(device))
-        if tier:
-            base = merge(base, tier, f"preset.{ON_DEVICE}.{device_kind(device)}")
+        base = merged.get(device_kind(device), base)
     return with_fold_tiers(base, overrides)
 
 

@@ -214,9 +214,8 @@ def _layer1_overrides(cfg: CompareConfig) -> dict:
     float32 = {"algorithm": {"use_mixed_precision": False}}
     # the probe on every validation goal and from the first one, as before stack_validation_episodes and
     # stack_validation_from: finished comparisons stay comparable; and without the one-fold gate
-    # (stack_validation_alone_within), which came after them
-    # and without the GPU's tier of worlds and iterations (on_device), which came after them: a comparison's layer 1
-    # trains the same run on either device, its steps counted in the budget alike
+    # (stack_validation_alone_within) or the GPU's tier of worlds and iterations (on_device), which came after them
+    # (so a comparison's layer 1 is the same run on either device, its steps counted in the budget alike)
     return {**_local_overrides(cfg), "stack_validation": folds, "stack_validation_episodes": None,
             "stack_validation_from": 0, "stack_validation_alone_within": None, "runner": float32, "on_device": None}
 
